@@ -1,0 +1,56 @@
+"""Energy ledger: stored energy, fracture energy, dissipation, external work and the balance.
+
+Per accepted step (time-discrete, first order like the scheme itself):
+
+* stored ``E = int m g(d) (psi_eq + psi_neq)`` and fracture energy ``E_f = int w(d)`` of the new
+  state;
+* viscous dissipation ``D_v += int m g(d) [psi_neq(C, Cv_n) - psi_neq(C, Cv)]``;
+* damage-viscous dissipation ``D_d += 3 chi/(2 dt) int (d - d_n)^2``;
+* external work ``W += (R_n + R_{n+1})/2 (ubar_{n+1} - ubar_n)`` (trapezoid of the reaction
+  ``R`` conjugate to the prescribed displacement ``ubar``);
+* balance residual ``W - (E - E_0) - (E_f - E_f0) - D_v - D_d``.
+
+The residual vanishes as ``dt -> 0``; its size measures the time-discretisation error.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict
+
+
+@dataclass
+class Ledger:
+    W_ext: float = 0.0
+    D_v: float = 0.0
+    D_d: float = 0.0
+    E0: float = 0.0
+    Ef0: float = 0.0
+    E: float = 0.0
+    Ef: float = 0.0
+
+    def start(self, E: float, Ef: float):
+        """(Re)start the books at the current state."""
+        self.W_ext = self.D_v = self.D_d = 0.0
+        self.E0 = self.E = E
+        self.Ef0 = self.Ef = Ef
+
+    def book(self, E: float, Ef: float, D_v: float, D_d: float, dW: float):
+        self.E, self.Ef = E, Ef
+        self.D_v += D_v
+        self.D_d += D_d
+        self.W_ext += dW
+
+    @property
+    def dissipated(self) -> float:
+        """Everything that left the stored energy: fracture energy growth and dissipation."""
+        return (self.Ef - self.Ef0) + self.D_v + self.D_d
+
+    @property
+    def residual(self) -> float:
+        return self.W_ext - (self.E - self.E0) - self.dissipated
+
+    def row(self) -> dict:
+        return {"W_ext": self.W_ext, "D_v": self.D_v, "D_d": self.D_d,
+                "W_frac": self.Ef - self.Ef0, "balance": self.residual}
+
+    def state(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,496 @@
+"""Parameters as data: frozen dataclasses, validated on construction, dumped as JSON.
+
+Every quantity is dimensionless (MODEL.md section 1): length in ``l_f``, time in ``tau_d``,
+stress and energy density in ``mu_eq``.  A user who works in physical units builds the
+material with :meth:`Material.from_physical`; the conversion happens there and nowhere else.
+
+Each dataclass checks its fields in ``__post_init__`` and raises :class:`ParameterError`
+(a ``ValueError``) whose message names the parameter, the value and the allowed range.
+``to_dict``/``from_dict`` round-trip through JSON; ``from_dict`` refuses unknown keys.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import numbers
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+
+class ParameterError(ValueError):
+    """A parameter has a wrong type or lies outside its allowed range."""
+
+
+# ---------------------------------------------------------------------------------------------
+# validation helpers
+# ---------------------------------------------------------------------------------------------
+def _is_real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def check_real(owner: str, name: str, value, lo=None, hi=None, lo_open=False, hi_open=False,
+               allow_inf=False) -> float:
+    """Validate a real parameter and return it as float.
+
+    The interval is ``[lo, hi]``; ``lo_open``/``hi_open`` exclude the end points.  Infinity is
+    refused unless ``allow_inf``; NaN is always refused.
+    """
+    full = f"{owner}.{name}"
+    if not _is_real(value):
+        raise ParameterError(f"{full} must be a real number, got {value!r} "
+                             f"(type {type(value).__name__})")
+    v = float(value)
+    lo_s = "-inf" if lo is None else repr(lo)
+    hi_s = "inf" if hi is None else repr(hi)
+    rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ParameterError(f"{full} = {value!r} is not finite; allowed range {rng}")
+    bad = ((lo is not None and (v < lo or (lo_open and v == lo)))
+           or (hi is not None and (v > hi or (hi_open and v == hi))))
+    if bad:
+        raise ParameterError(f"{full} = {value!r} is out of range; allowed range {rng}")
+    return v
+
+
+def check_int(owner: str, name: str, value, lo=None, hi=None) -> int:
+    full = f"{owner}.{name}"
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(f"{full} must be an integer, got {value!r} "
+                             f"(type {type(value).__name__})")
+    v = int(value)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise ParameterError(f"{full} = {value!r} is out of range; allowed range "
+                             f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]")
+    return v
+
+
+def check_choice(owner: str, name: str, value, choices) -> str:
+    if value not in choices:
+        raise ParameterError(f"{owner}.{name} = {value!r} is not one of {sorted(choices)}")
+    return value
+
+
+def check_bool(owner: str, name: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise ParameterError(f"{owner}.{name} must be true or false, got {value!r}")
+    return value
+
+
+def _set(obj, name, value):
+    object.__setattr__(obj, name, value)
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON round trip (inf is written as the string "inf": JSON has no infinity)
+# ---------------------------------------------------------------------------------------------
+def _encode(v):
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if isinstance(v, tuple):
+        return [_encode(x) for x in v]
+    if isinstance(v, list):
+        return [_encode(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _encode(x) for k, x in v.items()}
+    return v
+
+
+def _decode(v):
+    if v == "inf":
+        return math.inf
+    if v == "-inf":
+        return -math.inf
+    return v
+
+
+class _Params:
+    """Mixin: dict/JSON round trip with a refusal of unknown keys."""
+
+    def to_dict(self) -> dict:
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v.to_dict() if isinstance(v, _Params) else _encode(v)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]):
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"{cls.__name__} expects a mapping, got {type(data).__name__}")
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ParameterError(f"unknown key(s) for {cls.__name__}: {unknown}; "
+                                 f"allowed keys: {sorted(names)}")
+        kw = {}
+        for k, v in data.items():
+            sub = _SUBTYPES.get((cls.__name__, k))
+            if sub is not None and isinstance(v, Mapping):
+                kw[k] = sub.from_dict(v)
+            elif isinstance(v, list):
+                kw[k] = tuple(_decode(x) for x in v)
+            else:
+                kw[k] = _decode(v)
+        return cls(**kw)
+
+    def to_json(self, **kw) -> str:
+        return json.dumps(self.to_dict(), indent=2, **kw)
+
+    def replace(self, **changes):
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+# ---------------------------------------------------------------------------------------------
+# material
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Material(_Params):
+    """The three parameters of the model and the residual stiffness.
+
+    Parameters
+    ----------
+    beta : float
+        ``mu_neq / mu_eq``, ratio of the non-equilibrium to the equilibrium shear modulus,
+        in ``[0, inf)``.  ``beta = 0`` switches viscoelasticity off.
+    chi : float
+        ``G_c / (l_f mu_eq)``, normalised toughness, in ``(0, inf]``; ``inf`` switches damage
+        off.
+    tau : float
+        ``tau_v / tau_d``, viscous time over damage time, in ``[0, inf]``.  ``tau = 0`` is the
+        elastic limit (``Cv = C`` at all times), ``tau = inf`` freezes ``Cv``.
+    residual : float
+        ``k`` in the degradation ``g(d) = (1 - k)(1 - d)^2 + k``, in ``[0, 1e-2]``.  It keeps
+        the stiffness of fully broken elements positive (``g(1) = k``) and leaves the sound
+        material untouched (``g(0) = 1``).
+    """
+
+    beta: float = 5.0
+    chi: float = 15.0
+    tau: float = 1.0
+    residual: float = 1e-6
+
+    def __post_init__(self):
+        o = "Material"
+        _set(self, "beta", check_real(o, "beta", self.beta, lo=0.0))
+        _set(self, "chi", check_real(o, "chi", self.chi, lo=0.0, lo_open=True, allow_inf=True))
+        _set(self, "tau", check_real(o, "tau", self.tau, lo=0.0, allow_inf=True))
+        _set(self, "residual", check_real(o, "residual", self.residual, lo=0.0, hi=1e-2))
+
+    @property
+    def damage(self) -> bool:
+        """False when damage is switched off (``chi = inf``)."""
+        return math.isfinite(self.chi)
+
+    @classmethod
+    def from_physical(cls, mu_eq, mu_neq, G_c, l_f, tau_v, tau_d, residual=1e-6):
+        """Build the dimensionless material from physical constants.
+
+        ``beta = mu_neq/mu_eq``, ``chi = G_c/(l_f mu_eq)``, ``tau = tau_v/tau_d``.  Returns the
+        material and the :class:`Scales` that convert results back to physical units.
+        """
+        o = "Material.from_physical"
+        mu_eq = check_real(o, "mu_eq", mu_eq, lo=0.0, lo_open=True)
+        mu_neq = check_real(o, "mu_neq", mu_neq, lo=0.0)
+        G_c = check_real(o, "G_c", G_c, lo=0.0, lo_open=True)
+        l_f = check_real(o, "l_f", l_f, lo=0.0, lo_open=True)
+        tau_v = check_real(o, "tau_v", tau_v, lo=0.0, allow_inf=True)
+        tau_d = check_real(o, "tau_d", tau_d, lo=0.0, lo_open=True)
+        mat = cls(beta=mu_neq / mu_eq, chi=G_c / (l_f * mu_eq), tau=tau_v / tau_d,
+                  residual=residual)
+        return mat, Scales(length=l_f, time=tau_d, stress=mu_eq)
+
+
+@dataclass(frozen=True)
+class Scales(_Params):
+    """Physical scales: length ``l_f``, time ``tau_d``, stress ``mu_eq``."""
+
+    length: float = 1.0
+    time: float = 1.0
+    stress: float = 1.0
+
+    def __post_init__(self):
+        for n in ("length", "time", "stress"):
+            _set(self, n, check_real("Scales", n, getattr(self, n), lo=0.0, lo_open=True))
+
+    @property
+    def speed(self) -> float:
+        return self.length / self.time
+
+    @property
+    def energy_per_area(self) -> float:
+        return self.stress * self.length
+
+
+# ---------------------------------------------------------------------------------------------
+# discretisation and solver
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Discretisation(_Params):
+    """Polynomial orders of the fields.
+
+    Parameters
+    ----------
+    order_u : int
+        Order of the displacement space (H1), in ``[1, 4]``.
+    order_d : int
+        Order of the phase field; 1 (P1, the bounds ``d_n <= d <= 1`` hold at the vertices).
+    quad_order : int or None
+        Order ``k`` of the quadrature-point space of ``Cv``
+        (``IntegrationRuleSpace(order=k)``, rule exact to degree ``2k``); ``None`` means
+        ``max(order_u, order_d)``.
+    """
+
+    order_u: int = 1
+    order_d: int = 1
+    quad_order: int | None = None
+
+    def __post_init__(self):
+        o = "Discretisation"
+        _set(self, "order_u", check_int(o, "order_u", self.order_u, 1, 4))
+        _set(self, "order_d", check_int(o, "order_d", self.order_d, 1, 1))
+        if self.quad_order is not None:
+            _set(self, "quad_order", check_int(o, "quad_order", self.quad_order, 1, 6))
+
+    @property
+    def irs_order(self) -> int:
+        return self.quad_order if self.quad_order is not None else max(self.order_u,
+                                                                         self.order_d)
+
+
+@dataclass(frozen=True)
+class Solver(_Params):
+    """Tolerances and time-step control of the staggered scheme.
+
+    Parameters
+    ----------
+    newton_tol : float
+        Newton on ``u`` stops when the squared Newton decrement ``dr . K^-1 r`` is below
+        ``newton_tol * max(|E|, 1)``, ``E`` the incremental energy.  In ``(0, 1e-2]``.
+    newton_maxit : int
+        Newton iterations before the step counts as failed.
+    stagger_tol : float
+        The u-d alternation stops when ``max |d^k - d^(k-1)|`` is below this value (the paper
+        uses 1e-3).
+    stagger_maxit : int
+        Alternations before the step counts as failed.
+    kkt_tol : float
+        Tolerance of the bound-constrained damage step on ``max |d - P(d - r/diag K)|``.
+    pdas_maxit : int
+        Active-set iterations of one damage step.
+    dt0, dt_min, dt_max : float
+        First, smallest and largest time step (in ``tau_d``).
+    dt_grow : float
+        Growth factor after an easy step, in ``[1, 4]``.
+    dt_cut : float
+        Factor applied on a rejected step, in ``(0, 1)``.
+    max_cuts : int
+        Consecutive cuts of one step before the run stops with an error.
+    dd_max : float
+        Largest allowed change of ``d`` in one step (max norm); a larger one rejects the step.
+    dd_target : float
+        Change of ``d`` per step the controller aims at when it grows ``dt``.
+    easy_iterations : int
+        A step with at most this many alternations may grow ``dt``.
+    balance_tol : float
+        A step is rejected when its energy-balance residual exceeds this fraction of the
+        energy it moves (external work, stored-energy change or dissipation): the step is too
+        long for the process it should resolve (e.g. the final snap of a bar).
+    linear_solver : str
+        Sparse direct solver for the Newton systems: ``"sparsecholesky"`` or ``"umfpack"``.
+    """
+
+    newton_tol: float = 1e-20
+    newton_maxit: int = 25
+    stagger_tol: float = 1e-5
+    stagger_maxit: int = 100
+    kkt_tol: float = 1e-10
+    pdas_maxit: int = 60
+    dt0: float = 1e-2
+    dt_min: float = 1e-8
+    dt_max: float = 1.0
+    dt_grow: float = 1.25
+    dt_cut: float = 0.5
+    max_cuts: int = 12
+    dd_max: float = 0.1
+    dd_target: float = 0.05
+    easy_iterations: int = 6
+    balance_tol: float = 0.05
+    linear_solver: str = "sparsecholesky"
+
+    def __post_init__(self):
+        o = "Solver"
+        _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2, lo_open=True))
+        _set(self, "newton_maxit", check_int(o, "newton_maxit", self.newton_maxit, 1, 1000))
+        _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5, lo_open=True))
+        _set(self, "stagger_maxit", check_int(o, "stagger_maxit", self.stagger_maxit, 1, 100000))
+        _set(self, "kkt_tol", check_real(o, "kkt_tol", self.kkt_tol, 0.0, 1e-2, lo_open=True))
+        _set(self, "pdas_maxit", check_int(o, "pdas_maxit", self.pdas_maxit, 1, 10000))
+        _set(self, "dt_min", check_real(o, "dt_min", self.dt_min, 0.0, lo_open=True))
+        _set(self, "dt_max", check_real(o, "dt_max", self.dt_max, self.dt_min))
+        _set(self, "dt0", check_real(o, "dt0", self.dt0, self.dt_min, self.dt_max))
+        _set(self, "dt_grow", check_real(o, "dt_grow", self.dt_grow, 1.0, 4.0))
+        _set(self, "dt_cut", check_real(o, "dt_cut", self.dt_cut, 0.0, 1.0, True, True))
+        _set(self, "max_cuts", check_int(o, "max_cuts", self.max_cuts, 0, 100))
+        _set(self, "dd_max", check_real(o, "dd_max", self.dd_max, 0.0, 1.0, lo_open=True))
+        _set(self, "dd_target", check_real(o, "dd_target", self.dd_target, 0.0, self.dd_max,
+                                           lo_open=True))
+        _set(self, "easy_iterations", check_int(o, "easy_iterations", self.easy_iterations, 1))
+        _set(self, "balance_tol", check_real(o, "balance_tol", self.balance_tol, 0.0, 1.0,
+                                             lo_open=True, allow_inf=False))
+        _set(self, "linear_solver", check_choice(o, "linear_solver", self.linear_solver,
+                                                 {"sparsecholesky", "umfpack", "pardiso"}))
+
+
+# ---------------------------------------------------------------------------------------------
+# the bar (paper Section 4)
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BarGeometry(_Params):
+    """The 1D bar ``[0, L]`` and its mesh.
+
+    Parameters
+    ----------
+    length : float
+        ``L`` (in ``l_f``), in ``[4, 1e4]``; must exceed ``2 fine_half_width``.
+    h_fine : float
+        Element size around the centre, in ``(0, 0.5]`` (``l_f`` is the band width).
+    fine_half_width : float
+        Half width of the uniformly fine zone around ``L/2``.
+    h_coarse : float
+        Largest element size towards the ends (>= ``h_fine``).
+    grading : float
+        Growth factor of the element size between the two zones, in ``[1, 2]``.
+    weak_width : float
+        Width of the weak spot at the centre (nodes sit on its edges), in ``[h_fine, 1]``.
+    weak_factor : float
+        Modulus factor in the weak spot (0.99: the paper's 1 % reduction), in ``(0, 1]``.
+    """
+
+    length: float = 40.0
+    h_fine: float = 0.02
+    fine_half_width: float = 3.0
+    h_coarse: float = 0.5
+    grading: float = 1.1
+    weak_width: float = 0.2
+    weak_factor: float = 0.99
+
+    def __post_init__(self):
+        o = "BarGeometry"
+        _set(self, "length", check_real(o, "length", self.length, 4.0, 1e4))
+        _set(self, "h_fine", check_real(o, "h_fine", self.h_fine, 0.0, 0.5, lo_open=True))
+        _set(self, "fine_half_width", check_real(o, "fine_half_width", self.fine_half_width,
+                                                 self.h_fine, 0.5 * self.length, hi_open=True))
+        _set(self, "h_coarse", check_real(o, "h_coarse", self.h_coarse, self.h_fine,
+                                          0.25 * self.length))
+        _set(self, "grading", check_real(o, "grading", self.grading, 1.0, 2.0))
+        _set(self, "weak_width", check_real(o, "weak_width", self.weak_width, self.h_fine,
+                                            min(1.0, 2 * self.fine_half_width)))
+        _set(self, "weak_factor", check_real(o, "weak_factor", self.weak_factor, 0.0, 1.0,
+                                             lo_open=True))
+
+
+@dataclass(frozen=True)
+class BarLoading(_Params):
+    """Right-end displacement of the bar (left end fixed).
+
+    ``kind = "rate"``: ``u(L) = L (exp(rate t) - 1)``, a constant stretch rate ``rate``
+    (in ``1/tau_d``), until rupture.  ``kind = "relaxation"``: the stretch rises at the constant
+    rate ``log(stretch)/ramp_time`` to ``stretch`` and is then held for ``hold_time``.
+
+    Parameters
+    ----------
+    kind : str
+        ``"rate"`` or ``"relaxation"``.
+    rate : float
+        Stretch rate ``e0`` (``kind = "rate"``), in ``(0, 1e3]``.
+    stretch : float
+        Held stretch (``kind = "relaxation"``), in ``(1, 100]``.
+    ramp_time, hold_time : float
+        Ramp and hold durations (``kind = "relaxation"``), positive.
+    dlog_max : float
+        Largest change of ``log(stretch)`` in one step while loading, in ``(0, 0.1]``.
+    hold_dt : float
+        Largest time step during the hold of a relaxation test.
+    stretch_max : float
+        A rate run ends at this stretch if it has not ruptured before (the summary says so).
+    stop_stress_ratio : float
+        Rupture: the run ends when ``d`` has reached 1 and the stress has fallen below this
+        fraction of its peak, in ``(0, 0.5]``.
+    stop : str
+        When a rate run ends: ``"rupture"`` (default), ``"peak"`` (the stress has fallen to
+        90 % of its peak) or ``"onset"`` (the yield function has crossed zero); the shorter
+        ones serve
+        convergence checks of the onset and peak values.
+    """
+
+    kind: str = "rate"
+    rate: float = 0.1
+    stretch: float = 2.0
+    ramp_time: float = 1e-3
+    hold_time: float = 5.0
+    dlog_max: float = 2e-3
+    hold_dt: float = 2e-3
+    stretch_max: float = 50.0
+    stop_stress_ratio: float = 1e-3
+    stop: str = "rupture"
+
+    def __post_init__(self):
+        o = "BarLoading"
+        check_choice(o, "stop", self.stop, {"rupture", "peak", "onset"})
+        check_choice(o, "kind", self.kind, {"rate", "relaxation"})
+        _set(self, "rate", check_real(o, "rate", self.rate, 0.0, 1e3, lo_open=True))
+        _set(self, "stretch", check_real(o, "stretch", self.stretch, 1.0, 100.0, lo_open=True))
+        _set(self, "ramp_time", check_real(o, "ramp_time", self.ramp_time, 0.0, lo_open=True))
+        _set(self, "hold_time", check_real(o, "hold_time", self.hold_time, 0.0, lo_open=True))
+        _set(self, "dlog_max", check_real(o, "dlog_max", self.dlog_max, 0.0, 0.1, lo_open=True))
+        _set(self, "hold_dt", check_real(o, "hold_dt", self.hold_dt, 0.0, lo_open=True))
+        _set(self, "stretch_max", check_real(o, "stretch_max", self.stretch_max, 1.0, lo_open=True))
+        _set(self, "stop_stress_ratio", check_real(o, "stop_stress_ratio",
+                                                   self.stop_stress_ratio, 0.0, 0.5, lo_open=True))
+
+
+# ---------------------------------------------------------------------------------------------
+# run configurations (one per kind of study); ``kind`` selects the case in the runner
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BarRun(_Params):
+    """A 1D bar run: material, geometry, discretisation, solver, loading."""
+
+    material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=10.0))
+    geometry: BarGeometry = field(default_factory=BarGeometry)
+    discretisation: Discretisation = field(default_factory=Discretisation)
+    solver: Solver = field(default_factory=Solver)
+    loading: BarLoading = field(default_factory=BarLoading)
+    kind: str = "bar"
+
+    def __post_init__(self):
+        _check_nested(self, {"material": Material, "geometry": BarGeometry,
+                             "discretisation": Discretisation, "solver": Solver,
+                             "loading": BarLoading})
+        check_choice("BarRun", "kind", self.kind, {"bar"})
+
+
+def _check_nested(obj, types: dict):
+    for name, cls in types.items():
+        v = getattr(obj, name)
+        if not isinstance(v, cls):
+            raise ParameterError(f"{type(obj).__name__}.{name} must be a {cls.__name__}, "
+                                 f"got {type(v).__name__}")
+
+
+_SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): BarGeometry,
+                   ("BarRun", "discretisation"): Discretisation, ("BarRun", "solver"): Solver,
+                   ("BarRun", "loading"): BarLoading}
+
+#: run configurations by their ``kind``
+RUNS: dict = {"bar": BarRun}
+
+
+def run_from_dict(data: Mapping[str, Any]):
+    """The run configuration described by ``data`` (its ``kind`` selects the class)."""
+    kind = data.get("kind")
+    if kind not in RUNS:
+        raise ParameterError(f"run kind {kind!r} is not one of {sorted(RUNS)}")
+    return RUNS[kind].from_dict(data)

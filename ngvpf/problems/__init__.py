@@ -1,0 +1,1 @@
+"""Specimens, boundary conditions and loading protocols of the paper's studies."""

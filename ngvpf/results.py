@@ -1,0 +1,178 @@
+"""The results directory of a run, written so that no file is ever left half written.
+
+Layout::
+
+    DIR/config.json        parameters of the run (written before the first step)
+    DIR/history.csv        one row per accepted step, appended and flushed step by step
+    DIR/summary.json       measured quantities and the run status (ok | failed)
+    DIR/checkpoint.pkl     state to resume from (mesh, fields, Cv, time, counters, history)
+    DIR/*.csv, *.png, ...  study outputs
+
+JSON, pickles and figures go to a temporary file in the same directory and are renamed over
+the target (``os.replace`` is atomic on POSIX).  The history is appended line by line; on
+resume it is cut back to the steps held by the checkpoint.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating,)):
+        v = float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, float) and not math.isfinite(v):
+        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
+def atomic_write_bytes(path: Path, data: bytes):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: Path, text: str):
+    atomic_write_bytes(path, text.encode())
+
+
+def write_json(path: Path, data: dict):
+    atomic_write_text(path, json.dumps(_jsonable(data), indent=2) + "\n")
+
+
+def read_json(path: Path) -> dict:
+    with open(path) as f:
+        return json.load(f)
+
+
+def write_csv(path: Path, rows: list[dict], columns: list[str] | None = None):
+    """Write rows (dicts) as CSV atomically."""
+    columns = columns or (list(rows[0].keys()) if rows else [])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _fmt(r.get(k, "")) for k in columns})
+    atomic_write_text(path, buf.getvalue())
+
+
+def write_columns(path: Path, **cols):
+    """Write equally long arrays as CSV columns."""
+    names = list(cols)
+    n = len(next(iter(cols.values()))) if cols else 0
+    write_csv(path, [{k: cols[k][i] for k in names} for i in range(n)], names)
+
+
+def _fmt(v):
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a CSV with numbers converted to float (other values kept as strings)."""
+    out = []
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            row = {}
+            for k, v in r.items():
+                try:
+                    row[k] = float(v)
+                except (TypeError, ValueError):
+                    row[k] = v
+            out.append(row)
+    return out
+
+
+def save_figure(fig, path: Path, dpi=150):
+    """Save a matplotlib figure atomically."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", dpi=dpi,
+                bbox_inches="tight")
+    atomic_write_bytes(path, buf.getvalue())
+
+
+class HistoryWriter:
+    """Appends history rows to ``history.csv``, one complete line per write, flushed."""
+
+    def __init__(self, path: Path, columns: list[str] | None = None):
+        self.path = Path(path)
+        self.columns = columns
+        self._f = None
+
+    def _open(self, row: dict):
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if self.columns is None:
+            if not new:
+                with open(self.path) as f:
+                    self.columns = next(csv.reader(f))
+            else:
+                self.columns = list(row.keys())
+        self._f = open(self.path, "a", buffering=1)
+        if new:
+            self._f.write(",".join(self.columns) + "\n")
+            self._f.flush()
+
+    def append(self, row: dict):
+        if self._f is None:
+            self._open(row)
+        buf = io.StringIO()
+        csv.DictWriter(buf, self.columns, extrasaction="ignore",
+                       lineterminator="\n").writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+        self._f.write(buf.getvalue())
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def close(self):
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+    def truncate_to(self, n_rows: int):
+        """Keep the header and the first ``n_rows`` data rows (resume after a crash)."""
+        if not self.path.exists():
+            return
+        with open(self.path) as f:
+            lines = f.readlines()
+        keep = lines[: 1 + n_rows]
+        if keep and not keep[-1].endswith("\n"):
+            keep = keep[:-1]
+        atomic_write_text(self.path, "".join(keep))
+
+
+def save_pickle(path: Path, obj):
+    atomic_write_bytes(path, pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def load_pickle(path: Path):
+    with open(path, "rb") as f:
+        return pickle.load(f)

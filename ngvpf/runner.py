@@ -1,0 +1,229 @@
+"""One runner for every study: a run configuration in, a results directory out.
+
+``run(config, out)`` builds the case named by ``config.kind`` (its problem and loading
+phases), steps through the phases, appends every accepted step to ``history.csv``, writes
+checkpoints periodically and at the end, and finishes with ``summary.json`` (status ``ok``), or,
+when a step cannot be completed, with the last good state as checkpoint and ``summary.json``
+with status ``failed`` and the reason (and re-raises the error).
+
+``run(config, out, resume=True)`` continues from ``out/checkpoint.pkl`` as if the run had not
+stopped.  An output directory that holds a different run is refused unless ``overwrite``.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import ngsolve as ngs
+
+from . import results
+from .params import ParameterError, run_from_dict
+from .stepper import StepFailure, Stepper
+
+
+class OutputDirError(ValueError):
+    """The output directory cannot be used for this run."""
+
+
+def case_for(config, mesh=None):
+    """The case (problem + phases + summary) of a run configuration."""
+    if config.kind == "bar":
+        from .problems.bar import BarCase
+        return BarCase(config, mesh=mesh)
+    raise ParameterError(f"no case for run kind {config.kind!r}")
+
+
+def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
+    cfg = config.to_dict()
+    out.mkdir(parents=True, exist_ok=True)
+    probe = out / ".write_test"
+    try:
+        probe.write_text("x")
+        probe.unlink()
+    except OSError as err:
+        raise OutputDirError(f"output directory {out} is not writable: {err}") from err
+    cfg_file = out / "config.json"
+    if resume:
+        if not (out / "checkpoint.pkl").exists():
+            raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
+        if cfg_file.exists() and results.read_json(cfg_file) != json.loads(json.dumps(
+                results._jsonable(cfg))):
+            raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
+        return
+    if cfg_file.exists() or (out / "history.csv").exists():
+        old = results.read_json(cfg_file) if cfg_file.exists() else None
+        same = old == json.loads(json.dumps(results._jsonable(cfg)))
+        if not overwrite:
+            what = "the same run" if same else "a different run"
+            raise OutputDirError(f"output directory {out} already holds {what}; pass "
+                                 f"overwrite=True (--overwrite) to replace it"
+                                 + (" or resume=True (--resume) to continue it" if same else ""))
+        for name in ("history.csv", "summary.json", "checkpoint.pkl", "config.json"):
+            p = out / name
+            if p.exists():
+                p.unlink()
+    results.write_json(cfg_file, cfg)
+
+
+class Run:
+    """State of one run: the case, the stepper and the output files."""
+
+    def __init__(self, config, out: Path | None, checkpoint_every: int = 200,
+                 checkpoint_seconds: float = 300.0, log=None):
+        self.config = config
+        self.out = Path(out) if out is not None else None
+        self.checkpoint_every = checkpoint_every
+        self.checkpoint_seconds = checkpoint_seconds
+        self.log = log
+        self.phase_index = 0
+        self.wall0 = time.perf_counter()
+        self.wall_before = 0.0       # wall time of earlier sessions of a resumed run
+        self._last_ckpt = time.perf_counter()
+        self.history_file = None
+        self.case = None
+        self.stepper = None
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def checkpoint(self):
+        if self.out is None:
+            return
+        st, prob = self.stepper, self.case.problem
+        state = {
+            "config": self.config.to_dict(),
+            "phase_index": self.phase_index,
+            "stepper": {"t": st.t, "step": st.step, "dt_next": st.dt_next, "R": st.R,
+                        "ledger": st.ledger.state(), "history": st.history},
+            "problem": prob.state(),
+            "fields": prob.model.field_arrays(),
+            "mesh": prob.mesh,
+            "wall_time": self.wall_before + time.perf_counter() - self.wall0,
+        }
+        results.save_pickle(self.out / "checkpoint.pkl", state)
+        self._last_ckpt = time.perf_counter()
+
+    def _on_step(self, row):
+        if self.history_file is not None:
+            self.history_file.append(row)
+        if self.log is not None:
+            self.log(row)
+        due = (self.stepper.step % self.checkpoint_every == 0
+               or time.perf_counter() - self._last_ckpt > self.checkpoint_seconds)
+        if due:
+            self.checkpoint()
+
+    # -- the run -----------------------------------------------------------------------------
+    def start(self, resume: bool):
+        state = None
+        if resume:
+            state = results.load_pickle(self.out / "checkpoint.pkl")
+            if run_from_dict(state["config"]) != self.config:
+                raise OutputDirError("checkpoint belongs to a different configuration")
+        self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
+        self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
+        if state is not None:
+            st = self.stepper
+            s = state["stepper"]
+            st.t, st.step, st.dt_next, st.R = s["t"], s["step"], s["dt_next"], s["R"]
+            for k, v in s["ledger"].items():
+                setattr(st.ledger, k, v)
+            st.history = list(s["history"])
+            self.case.problem.set_state(state["problem"])
+            self.case.problem.model.set_field_arrays(state["fields"])
+            self.phase_index = state["phase_index"]
+            self.wall_before = state.get("wall_time", 0.0)
+        if self.out is not None:
+            self.history_file = results.HistoryWriter(self.out / "history.csv")
+            if state is not None:
+                self.history_file.truncate_to(self.stepper.step)
+
+    def execute(self) -> dict:
+        phases = self.case.phases()
+        try:
+            while self.phase_index < len(phases):
+                phase = phases[self.phase_index]
+                self.case.begin_phase(self.phase_index, self.stepper)
+                self.stepper.run_phase(phase)
+                self.phase_index += 1
+        except StepFailure as err:
+            summary = self._summary("failed", reason=str(err))
+            self.checkpoint()
+            self._write_summary(summary)
+            raise
+        finally:
+            if self.history_file is not None:
+                self.history_file.close()
+        summary = self._summary("ok")
+        self.checkpoint()
+        if self.out is not None:
+            self.case.write_outputs(self.stepper, self.out)
+        self._write_summary(summary)
+        return summary
+
+    def _summary(self, status: str, reason: str = "") -> dict:
+        st = self.stepper
+        h = st.history
+        out = {"status": status, "reason": reason, "kind": self.config.kind,
+               "steps": st.step, "t_end": st.t,
+               "wall_time_s": self.wall_before + time.perf_counter() - self.wall0,
+               "dofs": self.case.problem.model.dofs(),
+               "staggered_per_step": float(np.mean([r["staggered"] for r in h])) if h else 0.0,
+               "newton_per_step": float(np.mean([r["newton"] for r in h])) if h else 0.0}
+        try:
+            out.update(self.case.summarize(st))
+        except Exception as err:  # a failed run may not have what the summary needs
+            if status == "ok":
+                raise
+            out["summary_error"] = repr(err)
+        return out
+
+    def _write_summary(self, summary: dict):
+        if self.out is not None:
+            results.write_json(self.out / "summary.json", summary)
+
+
+def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200,
+        checkpoint_seconds=300.0, log=None, threads=None) -> "RunResult":
+    """Run ``config`` (a run configuration from :mod:`ngvpf.params`) into ``out``.
+
+    Returns a :class:`RunResult`; its summary is also written to ``out/summary.json``.  Raises
+    :class:`~ngvpf.stepper.StepFailure` after writing a failed summary and a checkpoint.
+    ``threads``: NGSolve task-manager threads (default: all cores; 1 switches it off).
+    """
+    if out is not None:
+        _prepare_dir(Path(out), config, overwrite, resume)
+    r = Run(config, out, checkpoint_every, checkpoint_seconds, log)
+    with task_manager(threads):
+        r.start(resume)
+        summary = r.execute()
+    return RunResult(summary, r.stepper.history, r.case, r.stepper)
+
+
+def task_manager(threads=None):
+    """NGSolve's task manager with ``threads`` threads (default: all cores), or no context
+    for ``threads = 1``."""
+    n = threads if threads is not None else (os.cpu_count() or 1)
+    if n <= 1:
+        return contextlib.nullcontext()
+
+    @contextlib.contextmanager
+    def ctx():
+        ngs.SetNumThreads(n)
+        with ngs.TaskManager():
+            yield
+    return ctx()
+
+
+@dataclass
+class RunResult:
+    """What :func:`run` returns: the summary (as written to summary.json), the history rows,
+    the case (problem, fields) and the stepper."""
+
+    summary: dict
+    history: list
+    case: object
+    stepper: object

@@ -1,0 +1,220 @@
+"""The two solvers of a staggered step: Newton on the displacement energy and the
+bound-constrained damage step.
+
+Both raise :class:`SolverError` when they do not converge; the caller (the time stepper)
+cuts the time step and retries.  Nothing here prints a warning and carries on.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ngsolve as ngs
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+class SolverError(RuntimeError):
+    """A solver did not converge, met a non-finite value or an inverted element."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass
+class Timers:
+    """Wall time spent per kind of work (seconds), summed over a step."""
+
+    assembly: float = 0.0
+    factorisation: float = 0.0
+    cv_update: float = 0.0
+    damage: float = 0.0
+    other: float = 0.0
+
+    def reset(self):
+        self.assembly = self.factorisation = self.cv_update = self.damage = self.other = 0.0
+
+    def as_dict(self):
+        return {"t_assembly": self.assembly, "t_factorisation": self.factorisation,
+                "t_cv_update": self.cv_update, "t_damage": self.damage}
+
+
+# ---------------------------------------------------------------------------------------------
+# Newton on the displacement energy
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class NewtonInfo:
+    iterations: int
+    decrement: float       # squared Newton decrement of the last iteration
+    energy: float
+
+
+class EnergyNewton:
+    """Newton's method with a backtracking line search for ``min_u E(u)``.
+
+    ``form`` is a symmetric BilinearForm holding ``Variation(E*dx)``; its linearisation is the
+    Hessian and ``Apply`` the gradient.  A trial point is accepted only if the energy is finite
+    and does not increase beyond round-off, and ``admissible(vec)`` holds (no inverted
+    element).  Convergence: squared Newton decrement ``w . r <= tol * max(|E|, 1)``.
+
+    The factorisation pattern is reused between iterations and calls (``Update()`` of the
+    direct solver) as long as the matrix object is the same.
+    """
+
+    def __init__(self, form, gfu, freedofs, tol, maxit, inverse="sparsecholesky",
+                 admissible=None, timers: Timers | None = None, max_halvings=30):
+        self.form, self.gfu, self.freedofs = form, gfu, freedofs
+        self.tol, self.maxit, self.inverse = tol, maxit, inverse
+        self.admissible = admissible
+        self.timers = timers if timers is not None else Timers()
+        self.max_halvings = max_halvings
+        self.inv = None
+        self._mat = None
+        self.r = gfu.vec.CreateVector()
+        self.w = gfu.vec.CreateVector()
+        self.trial = gfu.vec.CreateVector()
+
+    def _factorise(self):
+        t0 = time.perf_counter()
+        mat = self.form.mat
+        if self.inv is not None and mat is self._mat and self.inverse == "sparsecholesky":
+            self.inv.Update()
+        else:
+            self.inv = mat.Inverse(self.freedofs, inverse=self.inverse)
+            self._mat = mat
+        self.timers.factorisation += time.perf_counter() - t0
+
+    def solve(self) -> NewtonInfo:
+        """Minimise from the current ``gfu``; returns the iterations (Hessian assemblies)."""
+        form, u, r, w, trial = self.form, self.gfu.vec, self.r, self.w, self.trial
+        energy = form.Energy(u)
+        if not math.isfinite(energy):
+            raise SolverError("non-finite energy", "at the Newton start point")
+        assembled = 0
+        dec = math.inf
+        while True:
+            t0 = time.perf_counter()
+            form.AssembleLinearization(u)
+            form.Apply(u, r)
+            self.timers.assembly += time.perf_counter() - t0
+            assembled += 1
+            self._factorise()
+            t0 = time.perf_counter()
+            w.data = self.inv * r
+            dec = ngs.InnerProduct(w, r)
+            self.timers.factorisation += time.perf_counter() - t0
+            if not math.isfinite(dec):
+                raise SolverError("non-finite Newton step", f"iteration {assembled}")
+            if abs(dec) <= self.tol * max(abs(energy), 1.0):
+                return NewtonInfo(assembled, abs(dec), energy)
+            if assembled > self.maxit:
+                break
+            if dec < 0:
+                raise SolverError("indefinite Newton system",
+                                  f"iteration {assembled}, w.r = {dec:.3e}")
+            step = 1.0
+            t0 = time.perf_counter()
+            # in the quadratic regime (tiny decrement) the full step is taken without the energy
+            # comparison; it must still be admissible
+            quadratic = abs(dec) <= 1e-8 * max(abs(energy), 1.0)
+            for _ in range(self.max_halvings):
+                trial.data = u - step * w
+                if self.admissible is None or self.admissible(trial):
+                    if quadratic and step == 1.0:
+                        e_new = energy - 0.5 * dec
+                        break
+                    e_new = form.Energy(trial)
+                    if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
+                        break
+                step *= 0.5
+            else:
+                self.timers.assembly += time.perf_counter() - t0
+                raise SolverError("line search failed",
+                                  f"iteration {assembled}, no admissible descent after "
+                                  f"{self.max_halvings} halvings (decrement {dec:.3e})")
+            u.data = trial
+            energy = e_new
+            # converged already?  The decrement with the Hessian just factorised is a sharp
+            # estimate near the solution and saves the assembly of a final check.
+            form.Apply(u, r)
+            self.timers.assembly += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            w.data = self.inv * r
+            dec = ngs.InnerProduct(w, r)
+            self.timers.factorisation += time.perf_counter() - t0
+            if math.isfinite(dec) and abs(dec) <= self.tol * max(abs(energy), 1.0):
+                return NewtonInfo(assembled, abs(dec), energy)
+        raise SolverError("Newton did not converge",
+                          f"{self.maxit} iterations, squared decrement {abs(dec):.3e} > "
+                          f"{self.tol:.1e} * max(|E|, 1) = {self.tol * max(abs(energy), 1):.3e}")
+
+
+# ---------------------------------------------------------------------------------------------
+# bound-constrained damage step (primal-dual active set)
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class DamageInfo:
+    iterations: int
+    kkt: float
+    n_inactive: int
+    n_upper: int
+
+
+def _csr(mat, n) -> sp.csr_matrix:
+    rows, cols, vals = mat.COO()
+    return sp.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))), shape=(n, n))
+
+
+def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, lower: np.ndarray,
+                           upper: np.ndarray, free: np.ndarray, tol: float, maxit: int):
+    """Minimise the quadratic ``q(d) = q(d0) + r0.(d - d0) + 1/2 (d - d0).K(d - d0)`` subject to
+    ``lower <= d <= upper`` on the ``free`` entries (the others stay at ``d0``).
+
+    Primal-dual active set (semismooth Newton on the complementarity function): with the
+    gradient ``r = r0 + K (d - d0)`` and ``c = diag K``, the lower active set is
+    ``{d - r/c < lower}``, the upper one ``{d - r/c > upper}``, and the inactive entries solve
+    ``r = 0`` with the active ones at their bounds.  It stops when the sets repeat and the KKT
+    residual ``max |d - clip(d - r/c, lower, upper)|`` is below ``tol``.
+
+    Returns ``(d, iterations, kkt, n_inactive, n_upper)``; raises :class:`SolverError` after
+    ``maxit`` iterations.
+    """
+    c = K.diagonal()
+    if np.any(c[free] <= 0):
+        raise SolverError("damage Hessian not positive", "non-positive diagonal entry")
+    d = np.where(free, np.clip(d0, lower, upper), d0)
+    prev = None
+    kkt = math.inf
+    for it in range(1, maxit + 1):
+        r = r0 + K @ (d - d0)
+        proj = d - r / c
+        act_lo = free & (proj < lower)
+        act_up = free & (proj > upper) & ~act_lo
+        inact = free & ~act_lo & ~act_up
+        kkt = float(np.max(np.abs(d - np.clip(proj, lower, upper))[free], initial=0.0))
+        key = (act_lo.tobytes(), act_up.tobytes())
+        if key == prev and kkt <= tol:
+            return d, it - 1, kkt, int(inact.sum()), int(act_up.sum())
+        prev = key
+        dn = d.copy()
+        dn[act_lo] = lower[act_lo]
+        dn[act_up] = upper[act_up]
+        idx = np.flatnonzero(inact)
+        if idx.size:
+            # r(dn) restricted to the inactive set must vanish
+            rhs = -(r0 + K @ (dn - d0))[idx]
+            Kii = K[idx][:, idx].tocsc()
+            try:
+                delta = spla.spsolve(Kii, rhs) if idx.size > 1 else rhs / Kii.toarray()[0]
+            except RuntimeError as err:  # singular factor
+                raise SolverError("damage step failed", str(err)) from err
+            dn[idx] += np.ravel(delta)
+        if not np.all(np.isfinite(dn)):
+            raise SolverError("non-finite damage", f"active-set iteration {it}")
+        d = dn
+    raise SolverError("damage step did not converge",
+                      f"{maxit} active-set iterations, KKT residual {kkt:.3e} > {tol:.1e}")

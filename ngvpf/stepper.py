@@ -1,0 +1,188 @@
+"""Time stepping: the staggered step inside an adaptive step-size controller.
+
+A run is a sequence of :class:`Phase` objects (a loading with a viscous mode).  Each step is
+tried from the stored state ``n``; it is rejected, and retried with ``dt * dt_cut``, when a
+solver fails (Newton, line search, inverted element, non-finite value, damage step,
+alternation) or when ``d`` changes by more than ``dd_max``.  After ``max_cuts`` consecutive
+cuts, or below ``dt_min``, :class:`StepFailure` is raised with the reason of the last attempt.
+An accepted step grows ``dt`` by ``dt_grow`` if it was easy (few alternations, no cut), and
+never lets the expected change of ``d`` exceed ``dd_target``.
+
+Every accepted step appends a row to the history: time, step size, iterations, residuals,
+the energy ledger and the problem's own measurements.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from .ledger import Ledger
+from .params import Solver
+from .solvers import SolverError
+
+
+class StepFailure(RuntimeError):
+    """The time step could not be completed even after the allowed cuts."""
+
+    def __init__(self, reason: str, t: float, dt: float, cuts: int):
+        super().__init__(f"step at t = {t:.6g} failed after {cuts} cut(s) of dt "
+                         f"(last dt = {dt:.3e}): {reason}")
+        self.reason, self.t, self.dt, self.cuts = reason, t, dt, cuts
+
+
+@dataclass
+class Phase:
+    """One loading phase.
+
+    Parameters
+    ----------
+    name : str
+        Recorded in the history.
+    viscous : str
+        ``"evolve"``, ``"frozen"`` (Cv held) or ``"relaxed"`` (Cv = C, quasi-static).
+    t_end : float
+        Absolute end time of the phase (reached exactly).
+    load : callable
+        ``ubar(t)``, the prescribed displacement of the loaded boundary.
+    d_boundary : callable or None
+        Prescribed value of ``d`` on the damage Dirichlet boundary at time ``t``.
+    dt_limit : callable or None
+        Largest step allowed at time ``t`` by the loading (accuracy of the load path).
+    stop : callable or None
+        ``stop(row, stepper) -> bool``: end the phase early after an accepted step.
+    dt_start : float or None
+        Step size to start the phase with (default: continue with the current one).
+    """
+
+    name: str
+    viscous: str
+    t_end: float
+    load: Callable[[float], float]
+    d_boundary: Optional[Callable[[float], float]] = None
+    dt_limit: Optional[Callable[[float], float]] = None
+    stop: Optional[Callable[[dict, "Stepper"], bool]] = None
+    dt_start: Optional[float] = None
+
+
+class Stepper:
+    """Adaptive time stepping of a problem (see :mod:`ngvpf.problems`)."""
+
+    def __init__(self, problem, solver: Solver, on_step: Callable[[dict], None] | None = None):
+        self.problem = problem
+        self.model = problem.model
+        self.solver = solver
+        self.on_step = on_step
+        self.t = 0.0
+        self.step = 0
+        self.dt_next = solver.dt0
+        self.ledger = Ledger()
+        self.R = 0.0
+        self.history: list[dict] = []
+        self.phase_name = ""
+        e = self.model.energies_now()
+        self.ledger.start(e["E_stored"], e["E_frac"])
+
+    # -- one step ----------------------------------------------------------------------------
+    def _attempt(self, phase: Phase, dt: float):
+        m, p = self.model, self.problem
+        p.restore()
+        ubar_old = p.ubar_n
+        p.set_load(phase.load(self.t + dt))
+        if phase.d_boundary is not None:
+            p.set_d_boundary(phase.d_boundary(self.t + dt))
+        info = m.staggered_step(dt)
+        if info.dd_step > self.solver.dd_max:
+            raise SolverError("damage change too large",
+                              f"max|d - d_n| = {info.dd_step:.3f} > dd_max = {self.solver.dd_max}")
+        e = m.ledger_densities(dt)
+        R = p.reaction()
+        for k, v in {**e, "R": R}.items():
+            if not math.isfinite(v):
+                raise SolverError("non-finite result", f"{k} = {v}")
+        dW = 0.5 * (self.R + R) * (p.ubar - ubar_old)
+        # energy error of this step: too large means the step does not resolve the process
+        de = dW - (e["E_stored"] - self.ledger.E) - (e["E_frac"] - self.ledger.Ef) \
+            - e["D_v"] - e["D_d"]
+        scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])
+        if abs(de) > self.solver.balance_tol * scale and \
+                abs(de) > 1e-9 * max(abs(self.ledger.W_ext), abs(self.ledger.E), 1.0):
+            raise SolverError("energy error of the step too large",
+                              f"|residual| = {abs(de):.3e} > {self.solver.balance_tol} x "
+                              f"{scale:.3e}")
+        return info, e, R, dW
+
+    def _step_size(self, phase: Phase) -> tuple[float, bool]:
+        """Step size for the next attempt, and whether it was shortened to land on t_end."""
+        dt = min(self.dt_next, self.solver.dt_max)
+        if phase.dt_limit is not None:
+            dt = min(dt, phase.dt_limit(self.t))
+        rest = phase.t_end - self.t
+        landing = False
+        if dt >= rest * (1 - 1e-12) or rest - dt < 0.2 * dt:
+            landing = True
+            dt = rest if dt >= rest * (1 - 1e-12) else 0.5 * rest   # no sliver step at t_end
+        return max(dt, min(self.solver.dt_min, rest)), landing
+
+    def advance(self, phase: Phase) -> dict:
+        """Take one accepted step of ``phase``; returns its history row."""
+        s = self.solver
+        m = self.model
+        dt, landing = self._step_size(phase)
+        cuts = 0
+        wall0 = time.perf_counter()
+        m.timers.reset()
+        while True:
+            try:
+                info, e, R, dW = self._attempt(phase, dt)
+                break
+            except SolverError as err:
+                cuts += 1
+                if cuts > s.max_cuts or dt * s.dt_cut < s.dt_min:
+                    self.problem.restore()
+                    m.set_viscous_mode(phase.viscous, dt)
+                    raise StepFailure(str(err), self.t, dt, cuts - 1) from err
+                dt *= s.dt_cut
+        # accepted
+        p = self.problem
+        self.ledger.book(e["E_stored"], e["E_frac"], e["D_v"], e["D_d"], dW)
+        self.R = R
+        t_old = self.t
+        self.t = t_old + dt
+        self.step += 1
+        meas = p.measure()
+        p.accept()
+        # next step size
+        fac = s.dt_grow if (info.staggered <= s.easy_iterations and cuts == 0) else 1.0
+        if info.dd_step > 0:
+            fac = min(fac, max(0.25, s.dd_target / info.dd_step))
+        base = max(dt, self.dt_next) if (landing and cuts == 0) else dt
+        self.dt_next = min(max(base * fac, s.dt_min), s.dt_max)
+        row = {"step": self.step, "phase": phase.name, "t": self.t, "dt": dt, "cuts": cuts,
+               "ubar": p.ubar, "reaction": R, "stress": R / p.reaction_scale,
+               "staggered": info.staggered, "newton": info.newton, "pdas": info.pdas,
+               "newton_decrement": info.decrement, "stagger_dd": info.dd_last,
+               "dd_step": info.dd_step, "kkt": info.kkt,
+               **e, "P_f": (e["E_frac"] - self._Ef_prev()) / dt + e["D_d"] / dt,
+               **self.ledger.row(), **meas,
+               **m.timers.as_dict(), "t_wall": time.perf_counter() - wall0}
+        self.history.append(row)
+        if self.on_step is not None:
+            self.on_step(row)
+        return row
+
+    def _Ef_prev(self) -> float:
+        return self.history[-1]["E_frac"] if self.history else self.ledger.Ef0
+
+    def run_phase(self, phase: Phase) -> str:
+        """Step through ``phase``; returns ``"end"`` (reached ``t_end``) or ``"stop"``."""
+        self.phase_name = phase.name
+        self.model.set_viscous_mode(phase.viscous, self.dt_next)
+        if phase.dt_start is not None:
+            self.dt_next = phase.dt_start
+        while self.t < phase.t_end * (1 - 1e-14) - 1e-14:
+            row = self.advance(phase)
+            if phase.stop is not None and phase.stop(row, self):
+                return "stop"
+        return "end"

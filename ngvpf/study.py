@@ -1,0 +1,87 @@
+"""Shared plumbing of the study scripts: command line, one results directory per case,
+skipping finished cases, and the study summary.
+
+A study is a set of named run configurations; ``run_cases`` runs each into ``OUT/<name>``
+with :func:`ngvpf.runner.run` (so every case has its config, history, summary and
+checkpoint) and returns their summaries.  A case whose ``summary.json`` already says ``ok``
+for the same configuration is not run again, so rerunning a study after an interruption
+continues where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import results
+from .runner import OutputDirError, run
+
+
+def study_parser(name: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"studies/{name}.py", description=description)
+    p.add_argument("--quick", action="store_true",
+                   help="reduced resolution for a fast check (not the converged settings)")
+    p.add_argument("--out", type=Path, default=Path("results") / name,
+                   help="output directory (default: results/%(prog)s)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing results")
+    p.add_argument("--resume", action="store_true",
+                   help="continue interrupted cases from their checkpoints")
+    p.add_argument("--threads", type=int, default=None,
+                   help="NGSolve threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def _same_config(path: Path, config) -> bool:
+    f = path / "config.json"
+    return f.exists() and results.read_json(f) == json.loads(
+        json.dumps(results._jsonable(config.to_dict())))
+
+
+def progress_printer(name: str, every: int = 50):
+    t0 = time.perf_counter()
+
+    def log(row):
+        if row["step"] % every == 0:
+            print(f"  [{name}] step {row['step']:6d}  t = {row['t']:.5g}  dt = {row['dt']:.2e}  "
+                  f"stagger {row['staggered']:3d}  ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
+    return log
+
+
+def run_cases(cases: dict, out: Path, args) -> dict:
+    """Run every ``name -> config`` of ``cases`` into ``out/name``; returns the summaries."""
+    summaries = {}
+    for name, cfg in cases.items():
+        d = out / name
+        done = d / "summary.json"
+        if (not args.overwrite and done.exists() and _same_config(d, cfg)
+                and results.read_json(done).get("status") == "ok"):
+            print(f"[{name}] already done, reusing {done}")
+            summaries[name] = results.read_json(done)
+            continue
+        resume = bool(args.resume and (d / "checkpoint.pkl").exists() and _same_config(d, cfg))
+        print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
+        log = None if args.quiet else progress_printer(name)
+        res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,
+                  threads=args.threads)
+        summaries[name] = res.summary
+        print(f"[{name}] {res.summary['status']}: {res.summary['steps']} steps, "
+              f"{res.summary['wall_time_s']:.1f} s", flush=True)
+    return summaries
+
+
+def write_study_summary(out: Path, summary: dict):
+    results.write_json(out / "summary.json", summary)
+    print(f"summary -> {out / 'summary.json'}")
+
+
+def main_guard(fn):
+    """Run a study's main; turn configuration and output-directory errors into a clean exit."""
+    try:
+        fn()
+    except (OutputDirError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)

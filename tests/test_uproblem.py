@@ -1,0 +1,74 @@
+"""The displacement problem against homogeneous analytic states (MODEL.md section 7)."""
+import math
+
+import numpy as np
+import ngsolve as ngs
+import pytest
+
+from ngvpf.kinematics import MembraneKinematics
+from ngvpf.model import PhaseFieldModel
+from ngvpf.params import BarGeometry, Discretisation, Material, Solver
+from ngvpf.problems.bar import BarProblem
+
+
+@pytest.mark.parametrize("mode,factor", [("relaxed", 0.0), ("frozen", 1.0)])
+@pytest.mark.parametrize("order", [1, 2])
+def test_uniaxial_stretch_nominal_stress(mode, factor, order):
+    """Bar at stretch 2.5: reaction = (1 + factor beta)(l - l^-2) to 1e-10 relative."""
+    beta, l = 5.0, 2.5
+    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
+                       weak_width=0.5, weak_factor=1.0)
+    p = BarProblem(Material(beta=beta, chi=math.inf, tau=1.0), geom,
+                   Discretisation(order_u=order), Solver())
+    p.model.set_viscous_mode(mode)
+    p.model.u.vec[:] = 0.0
+    p.model.u_n.vec[:] = 0.0
+    p.set_load(geom.length * (l - 1.0) * 0.3)     # start away from the solution
+    p.ubar_n = p.ubar
+    p.model.u_n.vec.data = p.model.u.vec
+    p.set_load(geom.length * (l - 1.0))
+    p.model.solve_u()
+    exact = (1 + factor * beta) * (l - l ** -2)
+    assert p.reaction() == pytest.approx(exact, rel=1e-10)
+
+
+def membrane_model(mesh, beta, order):
+    return PhaseFieldModel(mesh, MembraneKinematics, Material(beta=beta, chi=math.inf, tau=1.0),
+                           Discretisation(order_u=order), Solver(),
+                           u_dirichlet={"dirichletx": "left|right", "dirichlety": "bottom|top"})
+
+
+@pytest.mark.parametrize("mode,factor", [("relaxed", 0.0), ("frozen", 1.0)])
+@pytest.mark.parametrize("order", [1, 2])
+def test_pure_shear_nominal_stress(square_mesh, mode, factor, order):
+    """Unit square, u1 = (lambda - 1) on the right, rollers top and bottom: Newton from a
+    perturbed start reaches the homogeneous pure shear; the right-edge reaction is
+    (1 + factor beta)(lambda - lambda^-3) to 1e-10 relative."""
+    beta, lam = 5.0, 2.0
+    m = membrane_model(square_mesh, beta, order)
+    m.set_viscous_mode(mode)
+    m.u.Set(((lam - 1) * ngs.x, 0.0))
+    pert = ngs.GridFunction(m.V)      # a perturbation of the free dofs only
+    pert.Set((0.05 * ngs.sin(3 * ngs.y) * ngs.x * (1 - ngs.x),
+              0.03 * ngs.x * (1 - ngs.x) * ngs.y * (1 - ngs.y)))
+    free = np.array(list(m.free_u), dtype=float)
+    m.u.vec.FV().NumPy()[:] += free * pert.vec.FV().NumPy()
+    m.solve_u()
+    z = ngs.GridFunction(m.V)
+    z.Set((1.0, 0.0), definedon=square_mesh.Boundaries("right"))
+    r = m.u.vec.CreateVector()
+    m.a_u.Apply(m.u.vec, r)
+    R = ngs.InnerProduct(r, z.vec)
+    assert R == pytest.approx((1 + factor * beta) * (lam - lam ** -3), rel=1e-10)
+    # the discrete solution is the homogeneous one
+    err = ngs.Integrate((m.u[0] - (lam - 1) * ngs.x) ** 2 + m.u[1] ** 2, square_mesh)
+    assert err < 1e-20
+
+
+def test_inverted_element_is_rejected(square_mesh):
+    """det F <= 0 is not admissible (c3 = 1/det C2 cannot tell a mirrored element)."""
+    m = membrane_model(square_mesh, 0.0, 1)
+    m.u.Set((-2.0 * ngs.x, 0.0))          # F = diag(-1, 1): mirrored, same energy as identity
+    assert not m._admissible(m.u.vec)
+    m.u.Set((0.5 * ngs.x, 0.0))
+    assert m._admissible(m.u.vec)
