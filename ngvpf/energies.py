@@ -10,6 +10,8 @@ Notation (dimensionless): ``C`` and ``Cv`` are :class:`~ngvpf.kinematics.Sym3` t
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .kinematics import Sym3
 
 
@@ -40,6 +42,23 @@ def viscous_update(Cv_n: Sym3, C: Sym3, h) -> Sym3:
     """
     M = Cv_n + C.scale(h)
     return M.scale(M.det() ** (-1.0 / 3.0))
+
+
+def bdf2_viscous_base(Cv_n: Sym3, Cv_prev: Sym3, h, alpha, c_n, c_prev):
+    r"""Base tensor and step ratio of a BDF2 viscous step.
+
+    With the BDF2 rate ``Cv_dot ~ (alpha/dt)(Cv - B)``, ``B = c_n Cv_n + c_prev Cv_n-1``, the
+    incremental potential ``psi_neq(C, Cv) + beta/(2h') (B : Cv^-1 - 3 det(B)^(1/3))`` with
+    ``h' = h/alpha`` has the same minimiser and the same condensed value as the backward-Euler
+    one with the unimodular base ``B^ = B / b`` and ratio ``h^ = h'/b``, ``b = det(B)^(1/3)``.
+    Returns ``(B^, h^, ok)``; ``ok`` is false where ``B`` is not positive definite (large
+    changes per step), where the caller uses backward Euler instead.
+    """
+    B = Cv_n.scale(c_n) + Cv_prev.scale(c_prev)
+    det2 = B.det2()
+    ok = (B.t11 > 0) & (det2 > 0) & (B.t33 > 0)
+    b = np.where(ok, np.abs(B.det()) ** (1.0 / 3.0), 1.0)
+    return B.scale(1.0 / b), h / (alpha * b), ok
 
 
 def psi_neq_incremental(C: Sym3, Cv_n: Sym3, beta, h):

@@ -3,9 +3,15 @@
 * the bar: a 1D mesh of ``[0, L]``, fine (``h_fine``) around the centre where the damage band
   forms, graded geometrically to ``h_coarse`` towards the ends, with nodes on the edges of the
   weak spot so that its modulus jump sits on element boundaries;
-* the membrane (half pure-shear specimen): see :func:`membrane_mesh`.
+* the membrane (half pure-shear specimen): a coarse rectangle glued to a refined vertical band
+  along the symmetry edge, see :func:`membrane_mesh`; cached on disk.
 """
 from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
 
 import numpy as np
 import ngsolve as ngs
@@ -61,3 +67,51 @@ def bar_mesh(geom) -> ngs.Mesh:
     """The bar mesh of a :class:`ngvpf.params.BarGeometry`."""
     return mesh_from_nodes(bar_nodes(geom.length, geom.h_fine, geom.fine_half_width,
                                      geom.h_coarse, geom.grading, geom.weak_width))
+
+
+# ---------------------------------------------------------------------------------------------
+# the half pure-shear membrane
+# ---------------------------------------------------------------------------------------------
+def mesh_cache_dir() -> Path:
+    """Where meshes are cached: ``$NGVPF_MESH_CACHE`` or ``~/.cache/ngvpf/meshes``."""
+    return Path(os.environ.get("NGVPF_MESH_CACHE",
+                               Path.home() / ".cache" / "ngvpf" / "meshes"))
+
+
+def _generate_membrane(geom):
+    from netgen.occ import Glue, OCCGeometry, Rectangle, X, Y
+    W, H, bw, a0 = geom.half_width, geom.height, geom.band_width, geom.crack_length
+    parts = []
+    if bw < W:
+        parts.append(Rectangle(W - bw, H).Face())
+    b1 = Rectangle(bw, a0).Face().Move((W - bw, 0, 0))
+    b2 = Rectangle(bw, H - a0).Face().Move((W - bw, a0, 0))
+    b1.maxh = b2.maxh = geom.band_h
+    shape = Glue(parts + [b1, b2])
+    eps = 1e-4 * max(W, H)
+    shape.edges[X < eps].name = "clamp"
+    shape.edges[Y < eps].name = "bottom"
+    shape.edges[Y > H - eps].name = "top"
+    for e in shape.edges:
+        c = e.center
+        if c.x > W - eps:
+            e.name = "crack" if c.y < a0 else "ligament"
+    return OCCGeometry(shape, dim=2).GenerateMesh(maxh=geom.coarse_h, grading=geom.grading)
+
+
+def membrane_mesh(geom, cache: bool = True) -> ngs.Mesh:
+    """Mesh of a :class:`ngvpf.params.MembraneGeometry`, cached on disk by its parameters
+    (meshing the h = 0.1 band takes several seconds)."""
+    import netgen
+    key = hashlib.sha1(json.dumps({**geom.to_dict(), "netgen": netgen.__version__},
+                                  sort_keys=True).encode()).hexdigest()[:16]
+    path = mesh_cache_dir() / f"membrane_{key}.vol"
+    if cache and path.exists():
+        return ngs.Mesh(str(path))
+    ngmesh = _generate_membrane(geom)
+    if cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.vol")
+        ngmesh.Save(str(tmp))
+        os.replace(tmp, path)
+    return ngs.Mesh(ngmesh)

@@ -137,6 +137,11 @@ class BarKinematics:
         return T.t11
 
     @staticmethod
+    def stored_array(T: Sym3):
+        """Numpy layout of the stored component (one value per point)."""
+        return T.t11
+
+    @staticmethod
     def identity_components():
         return 1.0
 
@@ -169,18 +174,26 @@ class MembraneKinematics:
 
     @staticmethod
     def viscous_tensor(cv) -> Sym3:
-        """``Cv = diag(Cv2, 1/det Cv2)`` from the stored 2x2 symmetric block."""
-        v11, v12, v22 = cv[0, 0], cv[0, 1], cv[1, 1]
+        """``Cv = diag(Cv2, 1/det Cv2)`` from the stored components ``(v11, v12, v22)``."""
+        v11, v12, v22 = cv[0], cv[1], cv[2]
         return Sym3(v11, v12, v22, 1.0 / (v11 * v22 - v12 * v12))
 
     @staticmethod
     def stored_components(T: Sym3):
-        """The in-plane block as a 2x2 CoefficientFunction."""
-        return ngs.CoefficientFunction((T.t11, T.t12, T.t12, T.t22), dims=(2, 2))
+        """The in-plane block as the components ``(t11, t12, t22)``."""
+        return ngs.CoefficientFunction((T.t11, T.t12, T.t22))
+
+    @staticmethod
+    def stored_array(T: Sym3):
+        """Numpy layout of the stored components: rows ``(t11, t12, t22)`` (the component-blocked
+        vector of a VectorValued quadrature space, reshaped to ``(3, n)``)."""
+        import numpy as np
+        return np.stack([np.broadcast_to(T.t11, np.shape(T.t22)), np.broadcast_to(
+            T.t12, np.shape(T.t22)), T.t22])
 
     @staticmethod
     def identity_components():
-        return ngs.Id(2)
+        return ngs.CoefficientFunction((1.0, 0.0, 1.0))
 
 
 KINEMATICS = {"bar": BarKinematics, "membrane": MembraneKinematics}

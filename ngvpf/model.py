@@ -26,9 +26,9 @@ import ngsolve as ngs
 
 from . import energies
 from .params import Discretisation, Material, Solver
-from .solvers import (DamageInfo, EnergyNewton, SolverError, Timers, _csr,
+from .solvers import (DamageInfo, EnergyNewton, ProjectedNewton, SolverError, Timers, _csr,
                       primal_dual_active_set)
-from .viscous import ViscousStrain, step_ratio
+from .viscous import ViscousStrain, bdf2_weights, step_ratio
 
 
 @dataclass
@@ -43,6 +43,7 @@ class StepInfo:
     dd_step: float = 0.0       # max |d - d_n| over the step
     kkt: float = 0.0
     decrement: float = 0.0
+    coupled_fallback: bool = False
 
 
 class PhaseFieldModel:
@@ -81,15 +82,21 @@ class PhaseFieldModel:
         self.u_n = ngs.GridFunction(self.V, name="u_n")
         self.d = ngs.GridFunction(self.D, name="d")
         self.d_n = ngs.GridFunction(self.D, name="d_n")
+        self.d_prev_gf = ngs.GridFunction(self.D, name="d_prev")
         self.cv = ViscousStrain(mesh, kinematics, discretisation.irs_order)
         self.dx = self.cv.dx
         self.m = modulus_factor
 
-        # time-step parameters of the incremental problem
-        self.h = ngs.Parameter(0.0)        # dt/tau for the viscous strain
+        # time-step data of the incremental problem (see prepare_step)
         self.neq_on = ngs.Parameter(1.0)   # 0: relaxed (Cv = C, no neq energy)
-        self.dt_par = ngs.Parameter(1.0)   # dt in the damage viscosity
+        self.dt_eff = ngs.Parameter(1.0)   # dt/alpha in the damage viscosity
+        self.rate_w = [ngs.Parameter(1.0), ngs.Parameter(-1.0), ngs.Parameter(0.0)]
+        self.d_star = ngs.GridFunction(self.D, name="d_star")   # BDF target of d
         self.mode = "evolve"               # evolve | frozen | relaxed
+        self._cv_mode = "evolve"
+        self._bdf2 = False
+        self._rates_n = (0.0, 0.0)         # P_v, P_d of the last accepted step
+        self._rates_new = (0.0, 0.0)
 
         self._build_forms()
         self.free_u = self.V.FreeDofs()
@@ -97,9 +104,15 @@ class PhaseFieldModel:
         self.newton = EnergyNewton(self.a_u, self.u, self.free_u, solver.newton_tol,
                                    solver.newton_maxit, inverse=solver.linear_solver,
                                    admissible=self._admissible, timers=self.timers)
+        self._coupled = None
+        if solver.scheme == "coupled" and material.damage:
+            self._build_coupled()
         self._detF = ngs.GridFunction(self.cv.scalar_space)
         self._ut = ngs.GridFunction(self.V)
         self._rd = self.d.vec.CreateVector()
+        self.d_prev = self.d_prev_gf.vec             # d_(n-1): predictor, BDF2
+        self.u_start = self.u.vec.CreateVector()
+        self.d_start = self.d.vec.CreateVector()
         self._upper = np.ones(self.D.ndof)
         self._pts = ngs.GridFunction(self.cv.scalar_space)
 
@@ -109,69 +122,153 @@ class PhaseFieldModel:
         F = self.kin.deformation(self.u if u is None else u)
         return F, self.kin.right_cauchy_green(F)
 
-    def elastic_energy_density(self, C, Cv_n=None):
-        """``psi_eq(C) + psi_neq^h(C; Cv_n)`` (the undegraded incremental density ``W``)."""
-        Cv_n = self.cv.tensor_n() if Cv_n is None else Cv_n
+    def elastic_energy_density(self, C, neq: bool = True):
+        """``psi_eq(C) + psi_neq^h(C; Cv_n)`` (the undegraded incremental density ``W``); with
+        ``neq = False`` only ``psi_eq`` (relaxed state, elastic limit tau = 0)."""
         W = energies.psi_eq(C)
-        if self.mat.beta > 0:
-            W = W + self.neq_on * energies.psi_neq_incremental(C, Cv_n, self.mat.beta, self.h)
+        if neq and self.mat.beta > 0:
+            W = W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.mat.beta,
+                                                 self.cv.h_q)
         return W
+
+    def _compile(self, cf):
+        how = self.solver.compile
+        if how == "real":
+            return cf.Compile(realcompile=True, wait=True)
+        return cf.Compile() if how == "fast" else cf
+
+    @property
+    def a_u(self):
+        """The displacement form of the current viscous mode."""
+        return self.u_form(self._neq)
 
     def g(self, d):
         return energies.degradation(d, self.mat.residual)
 
     def _build_forms(self):
+        """Forms are built (and compiled) on first use: a run needs only some of them."""
         mat = self.mat
-        # displacement energy, d fixed
-        ut = self.V.TrialFunction()
-        _, Ct = self.strain(ut)
-        Wu = self.m * self.g(self.d) * self.elastic_energy_density(Ct)
-        self.a_u = ngs.BilinearForm(self.V, symmetric=True)
-        self.a_u += ngs.Variation(Wu.Compile() * self.dx)
-        # the undegraded incremental density m W(u) at the quadrature points: the damage form
-        # reads it as data, so that its assembly does not re-evaluate the strain energy
+        self._forms = {}
+        self._neq = mat.beta > 0
         self.W_q = ngs.GridFunction(self.cv.scalar_space, name="W")
+        # ledger densities: [E_eq, E_neq, E_frac, D_v, D_d, P_v]
         _, C = self.strain()
-        self._W_cf = (self.m * self.elastic_energy_density(C)).Compile()
-        # damage energy, u fixed
-        if mat.damage:
-            dt_ = self.D.TrialFunction()
-            gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
-            Wd = (self.g(dt_) * self.W_q
-                  + energies.fracture_energy_density(dt_, gd2, mat.chi)
-                  + energies.damage_viscous_increment(dt_, self.d_n, mat.chi, self.dt_par))
-            self.a_d = ngs.BilinearForm(self.D, symmetric=True)
-            self.a_d += ngs.Variation(Wd.Compile() * self.dx)
-        else:
-            self.a_d = None
-        # ledger densities, built once: [E_eq, E_neq, E_frac, D_v, D_d, P_v]
         g = self.m * self.g(self.d)
         beta = mat.beta
         zero = ngs.CoefficientFunction(0.0)
+        w0, w1, w2 = self.rate_w
         e_eq = g * energies.psi_eq(C)
         e_neq = d_v = p_v = zero
         if beta > 0:
-            cv, cvn = self.cv.tensor(), self.cv.tensor_n()
+            cv, cvn, cvp = self.cv.tensor(), self.cv.tensor_n(), self.cv.tensor_prev()
             e_neq = self.neq_on * g * energies.psi_neq(C, cv, beta)
             d_v = self.neq_on * g * (energies.psi_neq(C, cvn, beta) - energies.psi_neq(C, cv, beta))
             if math.isfinite(mat.tau):
-                cvdot = (cv + cvn.scale(-1.0)).scale(1.0 / self.dt_par)
+                cvdot = cv.scale(w0) + cvn.scale(w1) + cvp.scale(w2)
                 p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, beta, mat.tau, g)
         e_f = d_d = zero
         if mat.damage:
             gd = ngs.Grad(self.d)
             e_f = energies.fracture_energy_density(self.d, ngs.InnerProduct(gd, gd), mat.chi)
-            dd = self.d - self.d_n
-            d_d = (1.5 * mat.chi / self.dt_par) * dd * dd
+            ddot = w0 * self.d + w1 * self.d_n + w2 * self.d_prev_gf
+            d_d = (1.5 * mat.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
         # the six densities are interpolated at the quadrature points in one pass and summed
-        # with the quadrature weights (Integrate(cf*dx) takes scalar functions only)
-        self._ledger_cf = ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v)).Compile()
+        # with the quadrature weights (Integrate(cf*dx) takes scalar functions only); evaluated
+        # once per step, so never worth a C++ compilation
+        fast = self.solver.compile != "none"
+        cf = ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v))
+        self._ledger_cf = cf.Compile() if fast else cf
         self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
         self.weights = self.cv.weights()
         psi = energies.psi_eq(C)
         if beta > 0:
             psi = psi + self.neq_on * energies.psi_neq(C, self.cv.tensor(), beta)
-        self._psi_cf = (self.m * psi).Compile()
+        self._psi_cf = (self.m * psi).Compile() if fast else self.m * psi
+
+    def _cached(self, key, build):
+        if key not in self._forms:
+            self._forms[key] = build()
+        return self._forms[key]
+
+    def u_form(self, neq: bool):
+        """Displacement energy with ``d`` fixed (``neq = False``: relaxed / elastic limit)."""
+        def build():
+            ut = self.V.TrialFunction()
+            _, Ct = self.strain(ut)
+            a = ngs.BilinearForm(self.V, symmetric=True)
+            a += ngs.Variation(self._compile(self.m * self.g(self.d)
+                                             * self.elastic_energy_density(Ct, neq)) * self.dx)
+            return a
+        return self._cached(("u", neq), build)
+
+    def W_cf(self, neq: bool):
+        """The undegraded density ``m W(u)``: the damage form reads it at the quadrature points
+        as data, so that its assembly does not re-evaluate the strain energy."""
+        def build():
+            _, C = self.strain()
+            return self._compile(self.m * self.elastic_energy_density(C, neq))
+        return self._cached(("W", neq), build)
+
+    @property
+    def a_d(self):
+        """Damage energy with ``u`` fixed (``None`` without damage)."""
+        if not self.mat.damage:
+            return None
+
+        def build():
+            dt_ = self.D.TrialFunction()
+            gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
+            Wd = (self.g(dt_) * self.W_q
+                  + energies.fracture_energy_density(dt_, gd2, self.mat.chi)
+                  + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
+                                                      self.dt_eff))
+            a = ngs.BilinearForm(self.D, symmetric=True)
+            a += ngs.Variation(self._compile(Wd) * self.dx)
+            return a
+        return self._cached(("d",), build)
+
+    def coupled_form(self, neq: bool):
+        """The incremental functional Pi(u, d) on the compound space (coupled Newton)."""
+        def build():
+            ut, dt_ = self.X.TrialFunction()
+            _, Ct = self.strain(ut)
+            gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
+            Pi = (self.m * self.g(dt_) * self.elastic_energy_density(Ct, neq)
+                  + energies.fracture_energy_density(dt_, gd2, self.mat.chi)
+                  + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
+                                                      self.dt_eff))
+            a = ngs.BilinearForm(self.X, symmetric=True)
+            a += ngs.Variation(self._compile(Pi) * self.dx)
+            return a
+        return self._cached(("coupled", neq), build)
+
+    def _build_coupled(self):
+        self.X = ngs.FESpace([self.V, self.D])
+        self.x = ngs.GridFunction(self.X)
+        self._xt = ngs.GridFunction(self.X)
+        free = np.array(list(self.X.FreeDofs()), dtype=bool)
+        self._coupled = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
+                                        self.solver.newton_tol, self.solver.newton_maxit,
+                                        inverse=self.solver.linear_solver,
+                                        admissible=self._admissible_x, timers=self.timers)
+
+    def _admissible_x(self, vec) -> bool:
+        self._xt.vec.data = vec
+        return self._admissible(self._xt.components[0].vec)
+
+    def solve_coupled(self, lower: np.ndarray):
+        """Projected Newton on (u, d) from the current fields; the displacement residual is
+        left in ``newton.r`` (reactions)."""
+        c = self._coupled
+        c.form = self.coupled_form(self._neq)
+        self.x.components[0].vec.data = self.u.vec
+        self.x.components[1].vec.data = self.d.vec
+        info = c.solve(lower, self._upper)
+        self.u.vec.data = self.x.components[0].vec
+        self.d.vec.data = self.x.components[1].vec
+        # reactions from the displacement part of the coupled residual
+        self.newton.r.FV().NumPy()[:] = c.r.FV().NumPy()[: self.V.ndof]
+        return info
 
     def _admissible(self, vec) -> bool:
         """No inverted element: the Jacobian is positive at every quadrature point."""
@@ -183,24 +280,42 @@ class PhaseFieldModel:
 
     # -- viscous mode ------------------------------------------------------------------------
     def set_viscous_mode(self, mode: str, dt: float | None = None):
-        """``evolve`` (h = dt/tau), ``frozen`` (Cv = Cv_n) or ``relaxed`` (Cv = C, no neq)."""
-        if mode == "evolve" and dt is None:
-            raise ValueError("set_viscous_mode('evolve') needs dt")
+        """``evolve`` (Cv flows), ``frozen`` (Cv = Cv_n) or ``relaxed`` (Cv = C, no neq).
+
+        ``evolve`` with ``tau = 0`` behaves as ``relaxed``, with ``tau = inf`` as ``frozen``.
+        """
+        if mode not in ("evolve", "frozen", "relaxed"):
+            raise ValueError(f"unknown viscous mode {mode!r}")
         self.mode = mode
         if mode == "relaxed" or (mode == "evolve" and self.mat.tau == 0.0):
-            self.neq_on.Set(0.0)
-            self.h.Set(0.0)
-            self._h_value = math.inf
+            self._cv_mode = "relaxed"
         elif mode == "frozen" or (mode == "evolve" and math.isinf(self.mat.tau)):
-            self.neq_on.Set(1.0)
-            self.h.Set(0.0)
-            self._h_value = 0.0
-        elif mode == "evolve":
-            self.neq_on.Set(1.0)
-            self._h_value = step_ratio(dt, self.mat.tau)
-            self.h.Set(self._h_value)
+            self._cv_mode = "frozen"
         else:
-            raise ValueError(f"unknown viscous mode {mode!r}")
+            self._cv_mode = "evolve"
+        neq = self.mat.beta > 0 and self._cv_mode != "relaxed"
+        self.neq_on.Set(1.0 if neq else 0.0)
+        if neq != self._neq:
+            self._neq = neq
+            self.newton.form = self.a_u
+            self.newton.inv = None
+
+    def prepare_step(self, dt: float, dt_prev: float | None = None):
+        """Time-step data of a step of length ``dt`` from the stored state: the damage target
+        ``d*`` and ``dt/alpha``, the viscous base tensor and step ratio, and the weights of the
+        rates in the ledger.  With ``Solver.time_scheme = "bdf2"`` and a previous step
+        ``dt_prev`` of the same phase, variable-step BDF2; otherwise backward Euler."""
+        bdf2 = (self.solver.time_scheme == "bdf2" and dt_prev is not None
+                and self.mode == "evolve")
+        alpha, cn, cp = bdf2_weights(dt, dt_prev) if bdf2 else (1.0, 1.0, 0.0)
+        self._bdf2 = bdf2
+        self.dt_eff.Set(dt / alpha)
+        for p, v in zip(self.rate_w, (alpha / dt, -alpha * cn / dt, -alpha * cp / dt)):
+            p.Set(v)
+        dn = self.d_n.vec.FV().NumPy()
+        self.d_star.vec.FV().NumPy()[:] = cn * dn + cp * self.d_prev.FV().NumPy()
+        h = step_ratio(dt, self.mat.tau) if self._cv_mode == "evolve" else 0.0
+        self.cv.prepare(h, (alpha, cn, cp) if bdf2 else None)
 
     # -- one staggered step ------------------------------------------------------------------
     def solve_u(self):
@@ -213,7 +328,7 @@ class PhaseFieldModel:
         driving force below the threshold everywhere), the Hessian is not assembled.
         """
         t0 = time.perf_counter()
-        self.W_q.Interpolate(self._W_cf)
+        self.W_q.Interpolate(self.W_cf(self._neq))
         a = self.a_d
         dv = self.d.vec
         a.Apply(dv, self._rd)
@@ -232,25 +347,40 @@ class PhaseFieldModel:
         self.timers.damage += time.perf_counter() - t0
         return DamageInfo(its, kkt, n_in, n_up)
 
-    def staggered_step(self, dt: float) -> StepInfo:
+    def staggered_step(self, dt: float, damage: bool = True,
+                       dt_prev: float | None = None) -> StepInfo:
         """Solve the incremental problem of a step of length ``dt`` from the stored state
         ``(u_n, d_n, Cv_n)``; the Dirichlet values must already be set in ``self.u``.
+        ``dt_prev``: length of the previous step of the same phase (BDF2), or ``None``.
 
         Raises :class:`SolverError` if any part fails or the alternation does not converge.
         """
         s = self.solver
         info = StepInfo()
-        self.dt_par.Set(dt)
-        if self.mode == "evolve":
-            self.set_viscous_mode("evolve", dt)
+        self.prepare_step(dt, dt_prev)
+        self.u_start.data = self.u.vec
+        self.d_start.data = self.d.vec
         lower = self.d_n.vec.FV().NumPy().copy()
+        if self._coupled is not None and damage:
+            try:
+                cinfo = self.solve_coupled(lower)
+                info.staggered = 0
+                info.newton = cinfo.iterations
+                info.newton_per_solve.append(cinfo.iterations)
+                info.decrement = cinfo.decrement
+                return self._finish_step(info, lower)
+            except SolverError:
+                # indefinite or stalled: redo the step with the alternation
+                info.coupled_fallback = True
+                self.u.vec.data = self.u_start
+                self.d.vec.data = self.d_start
         dprev = self.d.vec.FV().NumPy().copy()
         for k in range(1, s.stagger_maxit + 1):
             ninfo = self.solve_u()
             info.newton += ninfo.iterations
             info.newton_per_solve.append(ninfo.iterations)
             info.decrement = ninfo.decrement
-            if self.a_d is None:
+            if self.a_d is None or not damage:
                 info.staggered = k
                 break
             if k > 1 and info.dd_last < s.stagger_tol:
@@ -269,18 +399,32 @@ class PhaseFieldModel:
             raise SolverError("staggered iteration did not converge",
                               f"{s.stagger_maxit} alternations, last max|dd| = "
                               f"{info.dd_last:.3e} > {s.stagger_tol:.1e}")
+        return self._finish_step(info, lower)
+
+    def _finish_step(self, info: StepInfo, lower) -> StepInfo:
         t0 = time.perf_counter()
         _, C = self.strain()
-        self.cv.update(C, self._h_value)
+        self.cv.update(C, self._cv_mode)
         self.timers.cv_update += time.perf_counter() - t0
-        info.dd_step = float(np.max(np.abs(self.d.vec.FV().NumPy() - lower), initial=0.0))
+        # change of d over the step, prescribed values excluded (they are the loading)
+        dd = np.abs(self.d.vec.FV().NumPy() - lower)[self.free_d]
+        info.dd_step = float(np.max(dd, initial=0.0))
         return info
 
     # -- state bookkeeping -------------------------------------------------------------------
     def accept(self):
         self.u_n.vec.data = self.u.vec
+        self.d_prev.data = self.d_n.vec
         self.d_n.vec.data = self.d.vec
         self.cv.accept()
+        self._rates_n = self._rates_new
+
+    def predict_damage(self, theta: float):
+        """Start the step from ``d_n + theta (d_n - d_(n-1))`` within ``[d_n, 1]`` (free dofs)."""
+        dn = self.d_n.vec.FV().NumPy()
+        d = self.d.vec.FV().NumPy()
+        guess = np.clip(dn + theta * (dn - self.d_prev.FV().NumPy()), dn, 1.0)
+        d[self.free_d] = guess[self.free_d]
 
     def restore(self):
         self.u.vec.data = self.u_n.vec
@@ -293,40 +437,52 @@ class PhaseFieldModel:
     def field_arrays(self) -> dict:
         """Copies of the accepted state (for checkpoints)."""
         return {"u": self.u_n.vec.FV().NumPy().copy(), "d": self.d_n.vec.FV().NumPy().copy(),
-                "cv": self.cv.gf_n.vec.FV().NumPy().copy(), "mode": self.mode}
+                "cv": self.cv.gf_n.vec.FV().NumPy().copy(),
+                "d_prev": self.d_prev.FV().NumPy().copy(),
+                "cv_prev": self.cv.gf_prev.vec.FV().NumPy().copy(),
+                "rates": self._rates_n, "mode": self.mode}
 
     def set_field_arrays(self, f: dict):
-        for gf, gfn, key in ((self.u, self.u_n, "u"), (self.d, self.d_n, "d"),
-                             (self.cv.gf, self.cv.gf_n, "cv")):
-            if len(f[key]) != len(gf.vec):
-                raise ValueError(f"checkpoint field {key!r} has {len(f[key])} values, "
-                                 f"the space {len(gf.vec)}")
-            gf.vec.FV().NumPy()[:] = f[key]
-            gfn.vec.FV().NumPy()[:] = f[key]
-        self.mode = f["mode"]
+        for vecs, key in (((self.u.vec, self.u_n.vec), "u"), ((self.d.vec, self.d_n.vec), "d"),
+                          ((self.cv.gf.vec, self.cv.gf_n.vec), "cv"),
+                          ((self.d_prev,), "d_prev"), ((self.cv.gf_prev.vec,), "cv_prev")):
+            for v in vecs:
+                if len(f[key]) != len(v):
+                    raise ValueError(f"checkpoint field {key!r} has {len(f[key])} values, "
+                                     f"the space {len(v)}")
+                v.FV().NumPy()[:] = f[key]
+        self._rates_n = tuple(f["rates"])
+        self.set_viscous_mode(f["mode"])
 
     # -- ledger ------------------------------------------------------------------------------
     def integrate(self, cf) -> float:
         return float(ngs.Integrate(cf * self.dx, self.mesh))
 
     def ledger_densities(self, dt: float) -> dict:
-        """Integrals of the ledger densities for the current state and the step ``dt``.
+        """Energies of the current state and the dissipation of the step ``dt`` just solved
+        (before :meth:`accept`).
 
-        ``E_eq, E_neq`` stored energy parts, ``E_frac = int w(d)``; for the step just solved
-        (before :meth:`accept`): ``D_v = int m g(d) [psi_neq(C, Cv_n) - psi_neq(C, Cv)] >= 0``
-        (energy released by the viscous flow at the end strain), ``D_d = 3 chi/(2 dt)
-        int (d - d_n)^2`` and the rate ``P_v`` of eq. (26) with ``Cv_dot = (Cv - Cv_n)/dt``.
+        ``E_eq, E_neq`` stored energy, ``E_frac = int w(d)``; the rates ``P_v`` (eq. 26) and
+        ``P_d = 3 chi/2 int ddot^2`` with the scheme's rates (backward Euler or BDF2); the step's
+        dissipation: backward Euler ``D_v = int m g(d) [psi_neq(C, Cv_n) - psi_neq(C, Cv)]``
+        (energy released by the viscous flow at the end strain, >= 0) and ``D_d = dt P_d``
+        (``= 3 chi/(2 dt) int (d - d_n)^2``); BDF2 the trapezoidal rule of the rates.
         """
-        self.dt_par.Set(dt)
         self._ledger_gf.Interpolate(self._ledger_cf)
         vals = self._ledger_gf.vec.FV().NumPy().reshape(6, -1) @ self.weights
-        e_eq, e_neq, e_f, d_v, d_d, p_v = (float(x) for x in vals)
+        e_eq, e_neq, e_f, d_v, p_d, p_v = (float(x) for x in vals)
+        self._rates_new = (p_v, p_d)
+        if self._bdf2:
+            d_v = 0.5 * dt * (self._rates_n[0] + p_v)
+            d_d = 0.5 * dt * (self._rates_n[1] + p_d)
+        else:
+            d_d = dt * p_d
         return {"E_eq": e_eq, "E_neq": e_neq, "E_stored": e_eq + e_neq, "E_frac": e_f,
-                "D_v": d_v, "D_d": d_d, "P_v": p_v}
+                "D_v": d_v, "D_d": d_d, "P_v": p_v, "P_d": p_d}
 
     def energies_now(self) -> dict:
         """Stored (eq, neq) and fracture energy of the current state."""
-        v = self.ledger_densities(self.dt_par.Get())
+        v = self.ledger_densities(0.0)
         return {k: v[k] for k in ("E_eq", "E_neq", "E_stored", "E_frac")}
 
     def psi_max(self) -> float:

@@ -14,6 +14,7 @@ import dataclasses
 import json
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -299,6 +300,21 @@ class Solver(_Params):
         long for the process it should resolve (e.g. the final snap of a bar).
     linear_solver : str
         Sparse direct solver for the Newton systems: ``"sparsecholesky"`` or ``"umfpack"``.
+    time_scheme : str
+        ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
+        paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
+        of each phase is backward Euler).
+    predictor : bool
+        Start each step from the linear extrapolation of the last two states (in time, within a
+        phase); the solution does not depend on it, only the iteration count.
+    scheme : str
+        ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
+        ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
+        alternation for a step whose coupled Hessian is indefinite).
+    compile : str
+        How the forms are compiled: ``"fast"`` (NGSolve's expression compiler, no start-up
+        cost), ``"real"`` (C++ code, 2.5-4x faster assembly for 5-10 s of compile time per form
+        at start-up; worth it for long 2D runs) or ``"none"``.
     """
 
     newton_tol: float = 1e-20
@@ -318,9 +334,17 @@ class Solver(_Params):
     easy_iterations: int = 6
     balance_tol: float = 0.05
     linear_solver: str = "sparsecholesky"
+    time_scheme: str = "euler"
+    predictor: bool = True
+    scheme: str = "staggered"
+    compile: str = "fast"
 
     def __post_init__(self):
         o = "Solver"
+        check_choice(o, "scheme", self.scheme, {"staggered", "coupled"})
+        check_choice(o, "time_scheme", self.time_scheme, {"euler", "bdf2"})
+        _set(self, "predictor", check_bool(o, "predictor", self.predictor))
+        check_choice(o, "compile", self.compile, {"none", "fast", "real"})
         _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2, lo_open=True))
         _set(self, "newton_maxit", check_int(o, "newton_maxit", self.newton_maxit, 1, 1000))
         _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5, lo_open=True))
@@ -452,6 +476,114 @@ class BarLoading(_Params):
 
 
 # ---------------------------------------------------------------------------------------------
+# the membrane (paper Section 5)
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MembraneGeometry(_Params):
+    """The left half of the pure-shear specimen, ``[0, half_width] x [0, height]``.
+
+    The crack runs up the symmetry edge ``x = half_width``; a vertical band of width
+    ``band_width`` along it is meshed with size ``band_h``, the rest with ``coarse_h`` (graded by
+    netgen with ``grading``).  Boundaries: ``clamp`` (x = 0), ``crack`` (symmetry edge,
+    ``y <= crack_length``), ``ligament`` (symmetry edge above it), ``top``, ``bottom``.
+
+    Parameters
+    ----------
+    half_width, height : float
+        ``b/2`` and ``h`` (paper: 40 and 100), in ``l_f``.
+    crack_length : float
+        Initial crack length ``a0`` (paper: 10), in ``(0, height)``.
+    band_width : float
+        Width of the refined band, at least 0.5 (the half damage band), at most
+        ``half_width``.
+    band_h : float
+        Element size in the band; at most ``l_f/2`` (refused above), a warning above ``l_f/4``.
+    coarse_h : float
+        Element size away from the band, at least ``band_h``.
+    grading : float
+        Netgen's mesh grading in ``(0, 1]`` (smaller: slower growth of the elements).
+    """
+
+    half_width: float = 40.0
+    height: float = 100.0
+    crack_length: float = 10.0
+    band_width: float = 2.0
+    band_h: float = 0.25
+    coarse_h: float = 4.0
+    grading: float = 0.3
+
+    def __post_init__(self):
+        o = "MembraneGeometry"
+        _set(self, "half_width", check_real(o, "half_width", self.half_width, 1.0, 1e4))
+        _set(self, "height", check_real(o, "height", self.height, 1.0, 1e4))
+        _set(self, "crack_length", check_real(o, "crack_length", self.crack_length, 0.0,
+                                              self.height, lo_open=True, hi_open=True))
+        _set(self, "band_width", check_real(o, "band_width", self.band_width, 0.5,
+                                            self.half_width))
+        _set(self, "band_h", check_real(o, "band_h", self.band_h, 0.0, 0.5, lo_open=True))
+        _set(self, "coarse_h", check_real(o, "coarse_h", self.coarse_h, self.band_h,
+                                          self.half_width))
+        _set(self, "grading", check_real(o, "grading", self.grading, 0.0, 1.0, lo_open=True))
+        if self.band_h > 0.25:
+            warnings.warn(f"MembraneGeometry.band_h = {self.band_h} is coarser than l_f/4: the "
+                          f"damage band (width l_f) is resolved by fewer than 4 elements",
+                          stacklevel=3)
+
+
+@dataclass(frozen=True)
+class CuttingLoading(_Params):
+    """Relaxed-sample cutting (Section 5.2): pre-stretch with ``Cv = C``, insertion of the cut
+    with ``Cv`` frozen, propagation at fixed clamp displacement.
+
+    Parameters
+    ----------
+    lambda_pre : float
+        Pre-stretch of the full width, in ``(1, 10]``; the homogeneous pure-shear energy must
+        stay below the damage threshold ``3 chi/4``.
+    prestretch_steps : int
+        Load steps of the quasi-static pre-stretch (the state is homogeneous: few suffice).
+    insert_steps : int
+        Increments that raise ``d`` on the crack segment from 0 to 1.
+    t_max : float
+        Largest propagation time (``tau_d``); the run ends earlier when the tip reaches
+        ``a_stop``.
+    a_stop : float or None
+        Crack length that ends the run (default ``height - 5``).
+    tip_level : float
+        Level of ``d`` that defines the crack tip on the symmetry edge, in ``(0, 1)``.
+    snapshots : tuple of float
+        Crack lengths at which the fields are written (VTK for ParaView, vertex data and a PNG
+        cropped around the tip).
+    """
+
+    lambda_pre: float = 2.0
+    prestretch_steps: int = 4
+    insert_steps: int = 10
+    t_max: float = 100.0
+    a_stop: float | None = None
+    tip_level: float = 0.5
+    snapshots: tuple = (50.0,)
+
+    def __post_init__(self):
+        o = "CuttingLoading"
+        if not isinstance(self.snapshots, (tuple, list)):
+            raise ParameterError(f"{o}.snapshots must be a list of crack lengths, got "
+                                 f"{self.snapshots!r}")
+        _set(self, "snapshots", tuple(check_real(o, "snapshots", v, 0.0, lo_open=True)
+                                      for v in self.snapshots))
+        _set(self, "lambda_pre", check_real(o, "lambda_pre", self.lambda_pre, 1.0, 10.0,
+                                            lo_open=True))
+        _set(self, "prestretch_steps", check_int(o, "prestretch_steps", self.prestretch_steps,
+                                                 1, 10000))
+        _set(self, "insert_steps", check_int(o, "insert_steps", self.insert_steps, 1, 10000))
+        _set(self, "t_max", check_real(o, "t_max", self.t_max, 0.0, lo_open=True))
+        if self.a_stop is not None:
+            _set(self, "a_stop", check_real(o, "a_stop", self.a_stop, 0.0, lo_open=True))
+        _set(self, "tip_level", check_real(o, "tip_level", self.tip_level, 0.0, 1.0,
+                                           lo_open=True, hi_open=True))
+
+
+# ---------------------------------------------------------------------------------------------
 # run configurations (one per kind of study); ``kind`` selects the case in the runner
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -472,6 +604,38 @@ class BarRun(_Params):
         check_choice("BarRun", "kind", self.kind, {"bar"})
 
 
+@dataclass(frozen=True)
+class CuttingRun(_Params):
+    """A relaxed-sample cutting run on the half pure-shear membrane."""
+
+    material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=0.0))
+    geometry: MembraneGeometry = field(default_factory=MembraneGeometry)
+    discretisation: Discretisation = field(default_factory=Discretisation)
+    solver: Solver = field(default_factory=lambda: Solver(dt0=1e-3, dt_max=0.05))
+    loading: CuttingLoading = field(default_factory=CuttingLoading)
+    kind: str = "cutting"
+
+    def __post_init__(self):
+        _check_nested(self, {"material": Material, "geometry": MembraneGeometry,
+                             "discretisation": Discretisation, "solver": Solver,
+                             "loading": CuttingLoading})
+        check_choice("CuttingRun", "kind", self.kind, {"cutting"})
+        lam = self.loading.lambda_pre
+        psi_pre = 0.5 * (lam ** 2 + lam ** -2 - 2)
+        if self.material.damage and psi_pre >= 0.75 * self.material.chi:
+            raise ParameterError(
+                f"CuttingLoading.lambda_pre = {lam!r} stores psi_pre = {psi_pre:.4g} >= "
+                f"3 chi/4 = {0.75 * self.material.chi:.4g}: the intact specimen would damage "
+                f"during the pre-stretch")
+        a_stop = self.loading.a_stop
+        if a_stop is not None and not (self.geometry.crack_length < a_stop
+                                       <= self.geometry.height):
+            raise ParameterError(f"CuttingLoading.a_stop = {a_stop!r} is out of range; allowed "
+                                 f"range ({self.geometry.crack_length}, {self.geometry.height}]")
+        if self.geometry.band_width < 0.5:
+            raise ParameterError("MembraneGeometry.band_width must hold the half damage band")
+
+
 def _check_nested(obj, types: dict):
     for name, cls in types.items():
         v = getattr(obj, name)
@@ -482,10 +646,14 @@ def _check_nested(obj, types: dict):
 
 _SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): BarGeometry,
                    ("BarRun", "discretisation"): Discretisation, ("BarRun", "solver"): Solver,
-                   ("BarRun", "loading"): BarLoading}
+                   ("BarRun", "loading"): BarLoading,
+                   ("CuttingRun", "material"): Material,
+                   ("CuttingRun", "geometry"): MembraneGeometry,
+                   ("CuttingRun", "discretisation"): Discretisation,
+                   ("CuttingRun", "solver"): Solver, ("CuttingRun", "loading"): CuttingLoading}
 
 #: run configurations by their ``kind``
-RUNS: dict = {"bar": BarRun}
+RUNS: dict = {"bar": BarRun, "cutting": CuttingRun}
 
 
 def run_from_dict(data: Mapping[str, Any]):

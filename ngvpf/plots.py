@@ -83,3 +83,170 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     b2.set_ylabel("onset stress $P/\\mu_{eq}$", color="C3")
     bx.set_title("(b) damage onset (dashed/dotted: homogeneous limits)")
     _done(fig, path)
+
+
+def crack_speed(t, a, summary: dict, path):
+    """Fig. 6: crack speed vs crack length with the three phases (acceleration, steady,
+    final) shaded, and a(t)."""
+    from .measure import local_speed, resample_by_length
+    t = np.asarray(t, float)
+    a = np.asarray(a, float)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    if len(t) > 3 and a[-1] > a[0] + 2:
+        ag, tg = resample_by_length(t, a, 0.5)
+        v = local_speed(ag, tg, 4)
+        ax.plot(ag, v, "k-")
+    ph = summary.get("phases")
+    if ph:
+        for (name, (a0, a1)), c in zip(ph.items(), ("C1", "C2", "C0")):
+            ax.axvspan(a0, a1, color=c, alpha=0.15, label=name)
+        ax.axhline(summary["steady_speed"], color="C2", ls="--", lw=1,
+                   label=f"steady {summary['steady_speed']:.3g}")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("crack length a / $\\ell_f$"), ax.set_ylabel("crack speed $\\dot a$")
+    ax.set_title("(a) crack speed (Fig. 6)")
+    bx.plot(t, a)
+    bx.set_xlabel("t / $\\tau_d$"), bx.set_ylabel("a / $\\ell_f$"), bx.set_title("(b) crack length")
+    _done(fig, path)
+
+
+FIELD_LABELS = {"d": "d", "udot": "$|\\dot u|$", "P_eq": "$P_{eq}$", "P_neq": "$P_{neq}$",
+                "P": "$P$", "psi_neq_hat": "$\\hat\\Psi_{neq}$", "P_neq_hat": "$\\hat P_{neq}$"}
+
+
+def membrane_fields(data: dict, a: float, half_width: float, path, title: str = "",
+                    names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"), crop=(10.0, 25.0)):
+    """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
+    (the paper shows 10 x 25), the tip at 60 % of the height."""
+    import matplotlib.tri as mtri
+    x, y, tri = data["x"], data["y"], data["tri"]
+    w, h = crop
+    x0, y0 = half_width - w, a - 0.6 * h
+    keep = np.all((x[tri] >= x0 - 1) & (y[tri] >= y0 - 1) & (y[tri] <= y0 + h + 1), axis=1)
+    tr = mtri.Triangulation(x, y, tri[keep])
+    names = [n for n in names if n in data]
+    fig, axes = plt.subplots(1, len(names), figsize=(2.6 * len(names), 5))
+    for ax, n in zip(np.atleast_1d(axes), names):
+        c = ax.tripcolor(tr, data[n], shading="gouraud", cmap="viridis")
+        ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h)
+        ax.set_aspect("equal")
+        ax.set_title(FIELD_LABELS.get(n, n))
+        fig.colorbar(c, ax=ax, shrink=0.6)
+    if title:
+        fig.suptitle(title)
+    _done(fig, path)
+
+
+def _by(rows, key):
+    out = {}
+    for r in rows:
+        out.setdefault(r[key], []).append(r)
+    return out
+
+
+def speed_vs_tau(rows, path):
+    """Fig. 7: steady crack speed vs tau for each beta (the elastic tau = 0 value dashed)."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    el = [r for r in rows if r["tau"] == 0 and r["steady_speed"] is not None]
+    for beta, rs in sorted(_by([r for r in rows if r["tau"] > 0], "beta").items()):
+        rs = sorted((r for r in rs if r["steady_speed"] is not None), key=lambda r: r["tau"])
+        ax.semilogx([r["tau"] for r in rs], [r["steady_speed"] for r in rs], "o-",
+                    label=f"$\\beta$ = {beta:g}")
+    if el:
+        ax.axhline(el[0]["steady_speed"], color="k", ls="--", lw=1,
+                   label=f"elastic ($\\tau$ = 0): {el[0]['steady_speed']:.3g}")
+    ax.set_xlabel("$\\tau = \\tau_v/\\tau_d$"), ax.set_ylabel("steady crack speed $\\dot a$")
+    ax.legend(fontsize=8), ax.set_title("Fig. 7: crack speed vs $\\tau$")
+    _done(fig, path)
+
+
+def tearing_vs_tau(rows, path):
+    """Fig. 12: (a) Gamma, Gamma_v, Gamma_f vs tau per beta; (b) Gamma_v and Gamma_f vs speed."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    ok = [r for r in rows if r["steady_speed"] is not None and r["tearing_energy"] is not None]
+    for (beta, rs), ls in zip(sorted(_by([r for r in ok if r["tau"] > 0], "beta").items()),
+                              ("-", "--", ":", "-.")):
+        rs = sorted(rs, key=lambda r: r["tau"])
+        t = [r["tau"] for r in rs]
+        ax.semilogx(t, [r["tearing_energy"] for r in rs], "C0" + ls, marker="o",
+                    label=f"$\\Gamma$, $\\beta$ = {beta:g}")
+        ax.semilogx(t, [r["tearing_energy_viscous"] for r in rs], "C1" + ls, marker="s")
+        ax.semilogx(t, [r["tearing_energy_fracture"] for r in rs], "C2" + ls, marker="^")
+    if ok:
+        ax.axhline(ok[0]["tearing_energy_analytic"], color="gray", lw=0.8,
+                   label="eq. (25)")
+    ax.set_xlabel("$\\tau$"), ax.set_ylabel("tearing energy (half domain)")
+    ax.set_title("(a) $\\Gamma$ (blue), $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
+    ax.legend(fontsize=7)
+    v = [r["steady_speed"] for r in ok]
+    bx.plot(v, [r["tearing_energy_viscous"] for r in ok], "C1s", label="$\\Gamma_v$")
+    bx.plot(v, [r["tearing_energy_fracture"] for r in ok], "C2^", label="$\\Gamma_f$")
+    bx.set_xlabel("steady crack speed"), bx.set_ylabel("tearing energy parts")
+    bx.legend(), bx.set_title("(b) vs crack speed")
+    _done(fig, path)
+
+
+def speed_vs_prestretch(rows, path):
+    """Fig. 13: steady crack speed vs (a) lambda_pre and (b) tearing energy, per (beta, tau)."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    groups = _by(rows, "beta_tau") if rows and "beta_tau" in rows[0] else {}
+    if not groups:
+        for r in rows:
+            groups.setdefault((r["beta"], r["tau"]), []).append(r)
+    for (beta, tau), rs in sorted(groups.items()):
+        rs = sorted((r for r in rs if r["steady_speed"] is not None),
+                    key=lambda r: r["lambda_pre"])
+        lab = f"$\\beta$ = {beta:g}, $\\tau$ = {tau:g}"
+        ax.plot([r["lambda_pre"] for r in rs], [r["steady_speed"] for r in rs], "o-", label=lab)
+        bx.loglog([r["tearing_energy"] for r in rs], [r["steady_speed"] for r in rs], "o-",
+                  label=lab)
+    ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("steady crack speed")
+    bx.set_xlabel("tearing energy $\\Gamma$"), bx.set_ylabel("steady crack speed")
+    ax.legend(fontsize=8), ax.set_title("(a) vs pre-stretch"), bx.set_title("(b) vs $\\Gamma$")
+    _done(fig, path)
+
+
+def tearing_vs_prestretch(rows, path):
+    """Fig. 15: Gamma, Gamma_v, Gamma_f vs lambda_pre with eq. (25) as asterisks."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["beta"], r["tau"]), []).append(r)
+    for ((beta, tau), rs), ls in zip(sorted(groups.items()), ("-", "--", ":")):
+        rs = sorted((r for r in rs if r["tearing_energy"] is not None),
+                    key=lambda r: r["lambda_pre"])
+        lam = [r["lambda_pre"] for r in rs]
+        ax.plot(lam, [r["tearing_energy"] for r in rs], "C0" + ls, marker="o",
+                label=f"$\\Gamma$, $\\beta$={beta:g}, $\\tau$={tau:g}")
+        ax.plot(lam, [r["tearing_energy_viscous"] for r in rs], "C1" + ls, marker="s")
+        ax.plot(lam, [r["tearing_energy_fracture"] for r in rs], "C2" + ls, marker="^")
+    lam = sorted({r["lambda_pre"] for r in rows})
+    ax.plot(lam, [20 * (l * l + l ** -2 - 2) for l in lam], "k*", ms=9, label="eq. (25)")
+    ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("tearing energy (half domain)")
+    ax.legend(fontsize=7), ax.set_title("Fig. 15: $\\Gamma$, $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
+    _done(fig, path)
+
+
+def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
+    """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip."""
+    import matplotlib.tri as mtri
+    n = len(panels)
+    fig, axes = plt.subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
+    for i, (label, data) in enumerate(panels):
+        for j, name in enumerate(names):
+            ax = axes[i, j]
+            if data is None or name not in data:
+                ax.text(0.5, 0.5, "no snapshot", ha="center", transform=ax.transAxes)
+                ax.set_axis_off()
+                continue
+            a = float(data["a"])
+            w, h = crop
+            x0, y0 = half_width - w, a - 0.6 * h
+            tri = data["tri"]
+            x, y = data["x"], data["y"]
+            keep = np.all((x[tri] >= x0 - 1) & (y[tri] >= y0 - 1) & (y[tri] <= y0 + h + 1), axis=1)
+            c = ax.tripcolor(mtri.Triangulation(x, y, tri[keep]), data[name], shading="gouraud")
+            ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h), ax.set_aspect("equal")
+            fig.colorbar(c, ax=ax, shrink=0.6)
+            ax.set_title(f"{FIELD_LABELS.get(name, name)}\n{label}", fontsize=7)
+    _done(fig, path)

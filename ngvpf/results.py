@@ -102,6 +102,9 @@ def read_csv(path: Path) -> list[dict]:
     """Rows of a CSV with numbers converted to float (other values kept as strings)."""
     out = []
     with open(path) as f:
+        if not f.read(1):
+            return out
+        f.seek(0)
         for r in csv.DictReader(f):
             row = {}
             for k, v in r.items():
@@ -128,6 +131,7 @@ class HistoryWriter:
         self.path = Path(path)
         self.columns = columns
         self._f = None
+        self.path.touch()          # exists from the start, even if no step completes
 
     def _open(self, row: dict):
         new = not self.path.exists() or self.path.stat().st_size == 0

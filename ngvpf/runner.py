@@ -35,14 +35,17 @@ def case_for(config, mesh=None):
     if config.kind == "bar":
         from .problems.bar import BarCase
         return BarCase(config, mesh=mesh)
+    if config.kind == "cutting":
+        from .problems.membrane import CuttingCase
+        return CuttingCase(config, mesh=mesh)
     raise ParameterError(f"no case for run kind {config.kind!r}")
 
 
 def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     cfg = config.to_dict()
-    out.mkdir(parents=True, exist_ok=True)
     probe = out / ".write_test"
     try:
+        out.mkdir(parents=True, exist_ok=True)
         probe.write_text("x")
         probe.unlink()
     except OSError as err:
@@ -81,6 +84,7 @@ class Run:
         self.checkpoint_seconds = checkpoint_seconds
         self.log = log
         self.phase_index = 0
+        self.phase_started = False
         self.wall0 = time.perf_counter()
         self.wall_before = 0.0       # wall time of earlier sessions of a resumed run
         self._last_ckpt = time.perf_counter()
@@ -96,7 +100,9 @@ class Run:
         state = {
             "config": self.config.to_dict(),
             "phase_index": self.phase_index,
+            "phase_started": self.phase_started,
             "stepper": {"t": st.t, "step": st.step, "dt_next": st.dt_next, "R": st.R,
+                        "dt_prev": st.dt_prev, "phase_steps": st.phase_steps,
                         "ledger": st.ledger.state(), "history": st.history},
             "problem": prob.state(),
             "fields": prob.model.field_arrays(),
@@ -109,6 +115,9 @@ class Run:
     def _on_step(self, row):
         if self.history_file is not None:
             self.history_file.append(row)
+        hook = getattr(self.case, "on_step", None)
+        if hook is not None:
+            hook(row, self.stepper, self.out)
         if self.log is not None:
             self.log(row)
         due = (self.stepper.step % self.checkpoint_every == 0
@@ -125,16 +134,19 @@ class Run:
                 raise OutputDirError("checkpoint belongs to a different configuration")
         self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
         self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
+        self.stepper.t = getattr(self.case, "t_start", 0.0)
         if state is not None:
             st = self.stepper
             s = state["stepper"]
             st.t, st.step, st.dt_next, st.R = s["t"], s["step"], s["dt_next"], s["R"]
+            st.dt_prev, st.phase_steps = s["dt_prev"], s["phase_steps"]
             for k, v in s["ledger"].items():
                 setattr(st.ledger, k, v)
             st.history = list(s["history"])
             self.case.problem.set_state(state["problem"])
             self.case.problem.model.set_field_arrays(state["fields"])
             self.phase_index = state["phase_index"]
+            self.phase_started = state["phase_started"]
             self.wall_before = state.get("wall_time", 0.0)
         if self.out is not None:
             self.history_file = results.HistoryWriter(self.out / "history.csv")
@@ -146,9 +158,15 @@ class Run:
         try:
             while self.phase_index < len(phases):
                 phase = phases[self.phase_index]
-                self.case.begin_phase(self.phase_index, self.stepper)
-                self.stepper.run_phase(phase)
+                fresh = not self.phase_started
+                if fresh:
+                    # the phase's viscous mode first: begin_phase may book energies in it
+                    self.stepper.model.set_viscous_mode(phase.viscous, self.stepper.dt_next)
+                    self.case.begin_phase(self.phase_index, self.stepper)
+                    self.phase_started = True
+                self.stepper.run_phase(phase, fresh=fresh)
                 self.phase_index += 1
+                self.phase_started = False
         except StepFailure as err:
             summary = self._summary("failed", reason=str(err))
             self.checkpoint()
@@ -204,9 +222,10 @@ def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200
 
 
 def task_manager(threads=None):
-    """NGSolve's task manager with ``threads`` threads (default: all cores), or no context
-    for ``threads = 1``."""
-    n = threads if threads is not None else (os.cpu_count() or 1)
+    """NGSolve's task manager with ``threads`` threads (default: ``$NGVPF_THREADS`` or all
+    cores), or no context for ``threads = 1``."""
+    n = threads if threads is not None else int(os.environ.get("NGVPF_THREADS",
+                                                               os.cpu_count() or 1))
     if n <= 1:
         return contextlib.nullcontext()
 

@@ -218,3 +218,101 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
         d = dn
     raise SolverError("damage step did not converge",
                       f"{maxit} active-set iterations, KKT residual {kkt:.3e} > {tol:.1e}")
+
+
+# ---------------------------------------------------------------------------------------------
+# coupled (u, d) minimisation: projected Newton with an active set on d
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class CoupledInfo:
+    iterations: int
+    decrement: float
+    n_active: int
+
+
+class ProjectedNewton:
+    """Projected Newton method for ``min E(u, d)`` subject to ``lower <= d <= upper``.
+
+    ``form`` holds ``Variation(E)`` on the compound space ``(u, d)``; ``d`` occupies the dofs
+    ``offset:offset + n_d``.  Each iteration assembles the coupled Hessian, fixes the d-dofs
+    that sit on a bound with the gradient pushing outwards (the active set), solves the Newton
+    system on the others, and searches along the projected path ``P(x - alpha p)`` for a
+    decrease of ``E`` with an admissible displacement.  Converged when the squared Newton
+    decrement is below ``tol * max(|E|, 1)`` and the active set has settled.  An indefinite
+    system (``p . r <= 0``) raises :class:`SolverError`; the caller falls back to the
+    staggered scheme.
+    """
+
+    def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
+                 maxit: int, inverse="sparsecholesky", admissible=None,
+                 timers: Timers | None = None, max_halvings=30):
+        self.form, self.gfx = form, gfx
+        self.free = freedofs.copy()
+        self.offset, self.n_d = offset, n_d
+        self.tol, self.maxit, self.inverse = tol, maxit, inverse
+        self.admissible = admissible
+        self.timers = timers if timers is not None else Timers()
+        self.max_halvings = max_halvings
+        self.r = gfx.vec.CreateVector()
+        self.p = gfx.vec.CreateVector()
+        self.trial = gfx.vec.CreateVector()
+
+    def _project(self, vec, lower, upper):
+        a = vec.FV().NumPy()
+        sl = slice(self.offset, self.offset + self.n_d)
+        fd = self.free[sl]
+        d = a[sl]
+        d[fd] = np.clip(d[fd], lower[fd], upper[fd])
+
+    def solve(self, lower: np.ndarray, upper: np.ndarray) -> CoupledInfo:
+        form, x, r, p, trial = self.form, self.gfx.vec, self.r, self.p, self.trial
+        sl = slice(self.offset, self.offset + self.n_d)
+        fd = self.free[sl]
+        self._project(x, lower, upper)
+        energy = form.Energy(x)
+        if not math.isfinite(energy):
+            raise SolverError("non-finite energy", "at the coupled Newton start point")
+        prev_active = None
+        dec = math.inf
+        for it in range(1, self.maxit + 1):
+            t0 = time.perf_counter()
+            form.AssembleLinearization(x)
+            form.Apply(x, r)
+            self.timers.assembly += time.perf_counter() - t0
+            xa, ra = x.FV().NumPy(), r.FV().NumPy()
+            d, rd = xa[sl], ra[sl]
+            active = fd & (((d <= lower) & (rd > 0)) | ((d >= upper) & (rd < 0)))
+            mask = self.free.copy()
+            mask[sl] &= ~active
+            t0 = time.perf_counter()
+            inv = form.mat.Inverse(ngs.BitArray(mask), inverse=self.inverse)
+            p.data = inv * r
+            dec = ngs.InnerProduct(p, r)
+            self.timers.factorisation += time.perf_counter() - t0
+            if not math.isfinite(dec):
+                raise SolverError("non-finite coupled Newton step", f"iteration {it}")
+            if dec < 0:
+                raise SolverError("indefinite coupled Hessian", f"iteration {it}, p.r = {dec:.3e}")
+            settled = prev_active is not None and np.array_equal(active, prev_active)
+            if dec <= self.tol * max(abs(energy), 1.0) and (settled or not active.any()):
+                return CoupledInfo(it, dec, int(active.sum()))
+            prev_active = active
+            step = 1.0
+            t0 = time.perf_counter()
+            for _ in range(self.max_halvings):
+                trial.data = x - step * p
+                self._project(trial, lower, upper)
+                if self.admissible is None or self.admissible(trial):
+                    e_new = form.Energy(trial)
+                    if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
+                        break
+                step *= 0.5
+            else:
+                self.timers.assembly += time.perf_counter() - t0
+                raise SolverError("coupled line search failed",
+                                  f"iteration {it}, decrement {dec:.3e}")
+            self.timers.assembly += time.perf_counter() - t0
+            x.data = trial
+            energy = e_new
+        raise SolverError("coupled Newton did not converge",
+                          f"{self.maxit} iterations, squared decrement {dec:.3e}")

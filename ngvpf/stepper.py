@@ -54,6 +54,14 @@ class Phase:
         ``stop(row, stepper) -> bool``: end the phase early after an accepted step.
     dt_start : float or None
         Step size to start the phase with (default: continue with the current one).
+    damage : bool
+        Solve the damage problem (False: ``d`` stays as it is apart from prescribed values).
+    dt_max : float or None
+        Largest step of this phase (default: the solver's ``dt_max``); pseudo-time phases
+        (quasi-static pre-stretch, insertion of a cut) set their own.
+    check_balance : bool
+        Reject steps whose energy balance error is too large (off where energy enters by a
+        prescribed damage field, which the ledger does not book).
     """
 
     name: str
@@ -64,6 +72,9 @@ class Phase:
     dt_limit: Optional[Callable[[float], float]] = None
     stop: Optional[Callable[[dict, "Stepper"], bool]] = None
     dt_start: Optional[float] = None
+    damage: bool = True
+    dt_max: Optional[float] = None
+    check_balance: bool = True
 
 
 class Stepper:
@@ -77,6 +88,8 @@ class Stepper:
         self.t = 0.0
         self.step = 0
         self.dt_next = solver.dt0
+        self.dt_prev = solver.dt0
+        self.phase_steps = 0          # accepted steps in the current phase (predictor)
         self.ledger = Ledger()
         self.R = 0.0
         self.history: list[dict] = []
@@ -89,10 +102,12 @@ class Stepper:
         m, p = self.model, self.problem
         p.restore()
         ubar_old = p.ubar_n
-        p.set_load(phase.load(self.t + dt))
+        theta = dt / self.dt_prev if (self.solver.predictor and self.phase_steps > 0) else 0.0
+        p.set_load(phase.load(self.t + dt), theta)
         if phase.d_boundary is not None:
             p.set_d_boundary(phase.d_boundary(self.t + dt))
-        info = m.staggered_step(dt)
+        info = m.staggered_step(dt, damage=phase.damage,
+                                dt_prev=self.dt_prev if self.phase_steps > 0 else None)
         if info.dd_step > self.solver.dd_max:
             raise SolverError("damage change too large",
                               f"max|d - d_n| = {info.dd_step:.3f} > dd_max = {self.solver.dd_max}")
@@ -106,7 +121,7 @@ class Stepper:
         de = dW - (e["E_stored"] - self.ledger.E) - (e["E_frac"] - self.ledger.Ef) \
             - e["D_v"] - e["D_d"]
         scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])
-        if abs(de) > self.solver.balance_tol * scale and \
+        if phase.check_balance and abs(de) > self.solver.balance_tol * scale and \
                 abs(de) > 1e-9 * max(abs(self.ledger.W_ext), abs(self.ledger.E), 1.0):
             raise SolverError("energy error of the step too large",
                               f"|residual| = {abs(de):.3e} > {self.solver.balance_tol} x "
@@ -115,7 +130,7 @@ class Stepper:
 
     def _step_size(self, phase: Phase) -> tuple[float, bool]:
         """Step size for the next attempt, and whether it was shortened to land on t_end."""
-        dt = min(self.dt_next, self.solver.dt_max)
+        dt = min(self.dt_next, self.solver.dt_max if phase.dt_max is None else phase.dt_max)
         if phase.dt_limit is not None:
             dt = min(dt, phase.dt_limit(self.t))
         rest = phase.t_end - self.t
@@ -151,6 +166,8 @@ class Stepper:
         t_old = self.t
         self.t = t_old + dt
         self.step += 1
+        self.phase_steps += 1
+        self.dt_prev = dt
         meas = p.measure()
         p.accept()
         # next step size
@@ -158,7 +175,8 @@ class Stepper:
         if info.dd_step > 0:
             fac = min(fac, max(0.25, s.dd_target / info.dd_step))
         base = max(dt, self.dt_next) if (landing and cuts == 0) else dt
-        self.dt_next = min(max(base * fac, s.dt_min), s.dt_max)
+        dt_max = s.dt_max if phase.dt_max is None else phase.dt_max
+        self.dt_next = min(max(base * fac, s.dt_min), dt_max)
         row = {"step": self.step, "phase": phase.name, "t": self.t, "dt": dt, "cuts": cuts,
                "ubar": p.ubar, "reaction": R, "stress": R / p.reaction_scale,
                "staggered": info.staggered, "newton": info.newton, "pdas": info.pdas,
@@ -175,12 +193,15 @@ class Stepper:
     def _Ef_prev(self) -> float:
         return self.history[-1]["E_frac"] if self.history else self.ledger.Ef0
 
-    def run_phase(self, phase: Phase) -> str:
-        """Step through ``phase``; returns ``"end"`` (reached ``t_end``) or ``"stop"``."""
+    def run_phase(self, phase: Phase, fresh: bool = True) -> str:
+        """Step through ``phase``; returns ``"end"`` (reached ``t_end``) or ``"stop"``.
+        ``fresh = False`` continues a phase begun before a checkpoint (keeps ``dt_next``)."""
         self.phase_name = phase.name
         self.model.set_viscous_mode(phase.viscous, self.dt_next)
-        if phase.dt_start is not None:
-            self.dt_next = phase.dt_start
+        if fresh:
+            self.phase_steps = 0
+            if phase.dt_start is not None:
+                self.dt_next = phase.dt_start
         while self.t < phase.t_end * (1 - 1e-14) - 1e-14:
             row = self.advance(phase)
             if phase.stop is not None and phase.stop(row, self):

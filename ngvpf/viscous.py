@@ -1,20 +1,21 @@
 """Viscous strain ``Cv`` at the quadrature points.
 
 ``Cv`` lives in an :class:`ngsolve.comp.IntegrationRuleSpace` GridFunction: one component per
-point for the bar (``a``), the symmetric in-plane block (3 components) for the membrane; the
+point for the bar (``a``), the symmetric in-plane block ``(v11, v12, v22)`` for the membrane; the
 out-of-plane entries follow from ``det Cv = 1`` (see :mod:`ngvpf.kinematics`).  Every form that
 reads it must integrate with :attr:`ViscousStrain.dx` (the space's own rule), otherwise the
 values would be read at the wrong points without an error.
 
 The step is :func:`ngvpf.energies.viscous_update`, evaluated for all points at once by
-``GridFunction.Interpolate`` (vectorised in C++).  The three regimes are exact:
-``tau = 0`` gives ``Cv = C``, ``tau = inf`` gives ``Cv = Cv_n``, anything in between the
-normalised backward-Euler step with ``h = dt/tau``.
+``GridFunction.Interpolate`` (vectorised in C++).  The limits are exact: ``tau = 0`` gives
+``Cv = C``, ``tau = inf`` gives ``Cv = Cv_n``; in between a normalised backward-Euler step
+(first order) or its BDF2 analogue (second order), stable for every ``dt/tau``.
 """
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import ngsolve as ngs
 from ngsolve.comp import IntegrationRuleSpace
 
@@ -42,15 +43,33 @@ def step_ratio(dt: float, tau: float) -> float:
     return dt / tau
 
 
+def bdf2_weights(dt: float, dt_prev: float):
+    """Variable-step BDF2: ``y'(t_n+1) ~ (alpha/dt) (y_n+1 - y*)`` with
+    ``y* = ((1 + w) y_n - w^2/(1 + w) y_n-1) / alpha``, ``w = dt/dt_prev``,
+    ``alpha = (1 + 2w)/(1 + w)``.  Returns ``(alpha, c_n, c_prev)`` with
+    ``y* = c_n y_n + c_prev y_n-1``."""
+    w = dt / dt_prev
+    alpha = (1 + 2 * w) / (1 + w)
+    return alpha, (1 + w) / alpha, -w * w / ((1 + w) * alpha)
+
+
 class ViscousStrain:
     """``Cv`` at the quadrature points of ``mesh`` for the given kinematics.
 
+    A step reads a *base* tensor ``B`` and a per-point step ratio ``h``:
+    ``Cv = unimod(B + h C)``, the minimiser of ``psi_neq(C, Cv) + beta/(2h)(B : Cv^-1 - 3)``
+    (:func:`ngvpf.energies.viscous_update`).  Backward Euler uses ``B = Cv_n``,
+    ``h = dt/tau``; BDF2 uses ``B = unimod(c_n Cv_n + c_prev Cv_n-1)`` and
+    ``h = dt/(alpha tau det(c_n Cv_n + c_prev Cv_n-1)^(1/3))`` (see :func:`bdf2_weights`), which
+    is the same minimisation for the BDF2 rate; where that combination is not positive definite
+    the point falls back to backward Euler.
+
     Attributes
     ----------
-    gf : GridFunction
-        The current value (after the last :meth:`update`).
-    gf_n : GridFunction
-        The value at the start of the step (``Cv_n``).
+    gf, gf_n, gf_prev : GridFunction
+        ``Cv`` now, at the start of the step, one step earlier.
+    gf_base, h_q : GridFunction
+        The base tensor and the step ratio of the current step (read by the forms).
     dx : DifferentialSymbol
         ``dx`` with the space's integration rules; use it in every form that reads ``Cv``.
     """
@@ -64,11 +83,17 @@ class ViscousStrain:
         if kinematics.cv_components == 1:
             self.space = base
         else:
-            self.space = ngs.MatrixValued(base, dim=2, symmetric=True)
+            # components (v11, v12, v22); a vector-valued space evaluates fast in compiled
+            # forms (the symmetric matrix-valued one falls back to a slow generic apply)
+            self.space = ngs.VectorValued(base, kinematics.cv_components)
         self.rules = quadrature_rules(mesh, order)
         self.dx = ngs.dx(intrules=self.rules)
         self.gf = ngs.GridFunction(self.space, name="Cv")
         self.gf_n = ngs.GridFunction(self.space, name="Cv_n")
+        self.gf_prev = ngs.GridFunction(self.space, name="Cv_prev")
+        self.gf_base = ngs.GridFunction(self.space, name="Cv_base")
+        self.h_q = ngs.GridFunction(self.scalar_space, name="h")
+        self.bdf2_fallback = 0
         self.reset()
 
     def weights(self):
@@ -83,37 +108,79 @@ class ViscousStrain:
     def reset(self):
         """``Cv = I`` everywhere (the natural state)."""
         self.gf.Interpolate(self.kin.identity_components())
-        self.gf_n.vec.data = self.gf.vec
+        for g in (self.gf_n, self.gf_prev, self.gf_base):
+            g.vec.data = self.gf.vec
+        self.h_q.vec[:] = 0.0
+
+    def _t(self, gf) -> Sym3:
+        return self.kin.viscous_tensor(gf)
 
     def tensor(self) -> Sym3:
         """The current ``Cv`` as a :class:`Sym3` of CoefficientFunctions."""
-        return self.kin.viscous_tensor(self.gf)
+        return self._t(self.gf)
 
     def tensor_n(self) -> Sym3:
-        """``Cv_n`` (start of the step) as a :class:`Sym3`."""
-        return self.kin.viscous_tensor(self.gf_n)
+        """``Cv_n`` (start of the step)."""
+        return self._t(self.gf_n)
+
+    def tensor_prev(self) -> Sym3:
+        """``Cv_n-1``."""
+        return self._t(self.gf_prev)
+
+    def tensor_base(self) -> Sym3:
+        """The base tensor ``B`` of the current step."""
+        return self._t(self.gf_base)
 
     def accept(self):
         """The current value becomes the start value of the next step."""
+        self.gf_prev.vec.data = self.gf_n.vec
         self.gf_n.vec.data = self.gf.vec
 
     def restore(self):
         """Undo an update (a rejected step)."""
         self.gf.vec.data = self.gf_n.vec
 
-    # -- update ------------------------------------------------------------------------------
-    def update(self, C: Sym3, h: float):
-        """``Cv = unimod(Cv_n + h C)`` at every quadrature point, ``C`` the current strain.
+    def _arrays(self, gf):
+        a = gf.vec.FV().NumPy()
+        return a if self.kin.cv_components == 1 else a.reshape(self.kin.cv_components, -1)
 
-        ``h = inf`` sets ``Cv = C``; ``h = 0`` leaves ``Cv = Cv_n``.
+    # -- step --------------------------------------------------------------------------------
+    def prepare(self, h: float, bdf2=None):
+        """Set base and step ratio for a step with ``h = dt/tau`` (0: frozen).
+
+        ``bdf2 = (alpha, c_n, c_prev)`` from :func:`bdf2_weights` selects BDF2; ``None``
+        backward Euler.
         """
-        if h == 0.0:
+        self.gf_base.vec.data = self.gf_n.vec
+        hq = self.h_q.vec.FV().NumPy()
+        hq[:] = h
+        self.bdf2_fallback = 0
+        if bdf2 is None or h == 0.0 or math.isinf(h):
+            return
+        alpha, cn, cp = bdf2
+        Bh, hh, ok = energies.bdf2_viscous_base(self._t(self._arrays(self.gf_n)),
+                                                self._t(self._arrays(self.gf_prev)),
+                                                h, alpha, cn, cp)
+        base = self._arrays(self.gf_base)
+        comps = self.kin.stored_array(Bh)
+        if self.kin.cv_components == 1:
+            base[ok] = comps[ok]
+        else:
+            base[:, ok] = comps[:, ok]
+        hq[ok] = hh[ok]
+        self.bdf2_fallback = int((~ok).sum())
+
+    def update(self, C: Sym3, mode: str):
+        """The viscous strain at the end of the step for the current strain ``C``:
+        ``relaxed``: ``Cv = C``; ``frozen``: ``Cv = Cv_n``; otherwise
+        ``Cv = unimod(B + h C)`` with the prepared base and step ratio."""
+        if mode == "frozen":
             self.restore()
             return
-        if math.isinf(h):
+        if mode == "relaxed":
             target = C
         else:
-            target = energies.viscous_update(self.tensor_n(), C, h)
+            target = energies.viscous_update(self.tensor_base(), C, self.h_q)
         self.gf.Interpolate(self.kin.stored_components(target))
 
     def set_to(self, C: Sym3):

@@ -29,8 +29,8 @@ def homogeneous_model(psi, chi=15.0):
 
 
 def march(m, dt, t_end):
-    m.dt_par.Set(dt)
     for _ in range(int(round(t_end / dt))):
+        m.prepare_step(dt)
         m.solve_d(m.d_n.vec.FV().NumPy().copy())
         m.d_n.vec.data = m.d.vec
     return m.d.vec.FV().NumPy()
@@ -133,3 +133,24 @@ def test_active_set_respects_both_bounds_and_reports_failure():
     assert np.all(r[d == 0.0] >= -1e-12) and np.all(r[d == 1.0] <= 1e-12)
     with pytest.raises(SolverError, match="did not converge"):
         primal_dual_active_set(K, r0, np.zeros(n), lo, up, free, 1e-12, 1)
+
+
+def test_homogeneous_damage_bdf2_is_second_order():
+    """With Solver.time_scheme = "bdf2" (first step backward Euler), the homogeneous damage
+    converges to d(t) = (1 - 1/A)(1 - exp(-A t)) at second order (fitted slope 2 within 0.1)."""
+    chi, psi, t_end = 15.0, 20.0, 1.0
+    A = 4 * psi / (3 * chi)
+    exact = (1 - 1 / A) * (1 - math.exp(-A * t_end))
+    dts = np.array([0.1, 0.05, 0.025, 0.0125])
+    errs = []
+    for dt in dts:
+        m = homogeneous_model(psi, chi)
+        m.solver = m.solver.replace(time_scheme="bdf2")
+        m.mode = "evolve"
+        for k in range(int(round(t_end / dt))):
+            m.prepare_step(dt, None if k == 0 else dt)
+            m.solve_d(m.d_n.vec.FV().NumPy().copy())
+            m.accept()
+        errs.append(abs(m.d.vec.FV().NumPy()[0] - exact))
+    slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert slope == pytest.approx(2.0, abs=0.1)

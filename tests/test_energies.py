@@ -44,7 +44,7 @@ def test_pure_shear_stress_from_the_membrane_energy(evaluate, beta):
     lam = ngs.Parameter(2.0)
     F = ngs.CoefficientFunction((lam, 0, 0, 1), dims=(2, 2))
     C = MembraneKinematics.right_cauchy_green(F)
-    Cv = MembraneKinematics.viscous_tensor(ngs.Id(2))
+    Cv = MembraneKinematics.viscous_tensor((1.0, 0.0, 1.0))
     P = (energies.psi_eq(C) + energies.psi_neq(C, Cv, beta)).Diff(F)
     lv = 2.0
     assert evaluate(P[0, 0]) == pytest.approx((1 + beta) * (lv - lv ** -3), rel=1e-13)
@@ -86,8 +86,7 @@ def test_incremental_energy_limits_and_envelope(evaluate):
         assert evaluate(cond) == pytest.approx(evaluate(direct), rel=1e-9, abs=1e-13)
         # envelope: differentiate with Cv* frozen (numbers) vs through the condensed form
         vals = [evaluate(t) for t in (Cs.t11, Cs.t12, Cs.t22)]
-        Cs_frozen = MembraneKinematics.viscous_tensor(
-            ngs.CoefficientFunction((vals[0], vals[1], vals[1], vals[2]), dims=(2, 2)))
+        Cs_frozen = MembraneKinematics.viscous_tensor(tuple(vals))
         P_env = evaluate(energies.psi_neq(C, Cs_frozen, beta).Diff(F))
         P_cond = evaluate(cond.Diff(F))
         assert np.allclose(P_cond, P_env, rtol=1e-9, atol=1e-12)

@@ -127,8 +127,7 @@ def test_unimodular_after_1000_large_steps():
         c22 = F[0, 1] ** 2 + F[1, 1] ** 2
         C = Sym3(c11, c12, c22, 1 / (c11 * c22 - c12 ** 2))
         h = 10.0 ** rng.uniform(-3, 3, n)
-        new = energies.viscous_update(MembraneKinematics.viscous_tensor(
-            np.array([[v11, v12], [v12, v22]])), C, h)
+        new = energies.viscous_update(MembraneKinematics.viscous_tensor((v11, v12, v22)), C, h)
         worst = max(worst, float(np.max(np.abs(new.det() - 1.0))))
         # the stored block and the derived out-of-plane entry agree
         assert np.allclose(new.t33 * (new.t11 * new.t22 - new.t12 ** 2), 1.0, rtol=0, atol=1e-12)
@@ -145,13 +144,14 @@ def test_limits_tau_zero_and_infinity(square_mesh):
     u.Set((0.3 * ngs.x * ngs.y, -0.2 * ngs.x + 0.1 * ngs.y * ngs.y))
     cv = ViscousStrain(square_mesh, MembraneKinematics, 2)
     C = MembraneKinematics.right_cauchy_green(MembraneKinematics.deformation(u))
-    cv.update(C, math.inf)
+    cv.update(C, "relaxed")
     diff = MembraneKinematics.stored_components(C) - cv.gf
     assert ngs.Integrate(ngs.InnerProduct(diff, diff) * cv.dx, square_mesh) < 1e-28
     cv.accept()
     before = cv.gf.vec.FV().NumPy().copy()
     u.Set((0.5 * ngs.x, 0.0))
-    cv.update(C, 0.0)
+    cv.prepare(0.0)
+    cv.update(C, "frozen")
     assert np.array_equal(cv.gf.vec.FV().NumPy(), before)
 
 
@@ -159,8 +159,58 @@ def test_quadrature_rule_mismatch_is_detected(square_mesh):
     """Reading Cv with its own rule gives the exact integral; another rule does not (the
     reason every form uses ViscousStrain.dx)."""
     cv = ViscousStrain(square_mesh, MembraneKinematics, 1)
-    cv.gf.Interpolate(ngs.CoefficientFunction((1 + ngs.x, 0, 0, 1), dims=(2, 2)))
-    good = ngs.Integrate(cv.gf[0, 0] * cv.dx, square_mesh)
+    cv.gf.Interpolate(ngs.CoefficientFunction((1 + ngs.x, 0, 1)))
+    good = ngs.Integrate(cv.gf[0] * cv.dx, square_mesh)
     assert good == pytest.approx(1.5, rel=1e-12)
-    bad = ngs.Integrate(cv.gf[0, 0] * ngs.dx(bonus_intorder=3), square_mesh)
+    bad = ngs.Integrate(cv.gf[0] * ngs.dx(bonus_intorder=3), square_mesh)
     assert abs(bad - 1.5) > 1e-3
+
+
+def bdf2_march(C_of_t, cv0, dt, n, store):
+    """BDF2 march of the viscous update (first step backward Euler), tau = 1."""
+    from ngvpf.viscous import bdf2_weights
+    prev, cur = None, cv0
+    t = 0.0
+    for k in range(n):
+        t += dt
+        C = C_of_t(t)
+        if prev is None:
+            new = energies.viscous_update(cur, C, dt)
+        else:
+            alpha, cn, cp = bdf2_weights(dt, dt)
+            Bh, hh, ok = energies.bdf2_viscous_base(cur, prev, dt, alpha, cn, cp)
+            assert np.all(ok)
+            new = energies.viscous_update(Bh, C, hh)
+            assert abs(new.det() - 1.0) < 1e-12
+        prev, cur = cur, new
+    return store(cur)
+
+
+def test_bdf2_order_of_accuracy_bar_and_membrane():
+    """The BDF2 variant of the update is second order (fitted slope 2 within 0.1) against the
+    ODE, for the bar ramp l = exp(t) and the membrane stretch-and-shear path."""
+    lfun = lambda t: math.exp(t)
+    ref = solve_ivp(ode_bar, (0, 1), [1.0], args=(lfun,), rtol=1e-13, atol=1e-13).y[0, -1]
+    dts = np.array([0.04, 0.02, 0.01, 0.005])
+    errs = [abs(bdf2_march(lambda t: bar_C(lfun(t)), Sym3(1.0, 0.0, 1.0, 1.0), dt,
+                           int(round(1 / dt)), lambda c: c.t11) - ref) for dt in dts]
+    assert fitted_order(errs, dts) == pytest.approx(2.0, abs=0.1)
+
+    def C3(t):
+        F = np.array([[1 + t, 0.6 * t], [0.0, 1 / (1 + 0.5 * t)]])
+        C2 = F.T @ F
+        return Sym3(C2[0, 0], C2[0, 1], C2[1, 1], 1 / np.linalg.det(C2))
+
+    def rhs(t, y):
+        Cv = y.reshape(3, 3)
+        c = C3(t)
+        C = np.array([[c.t11, c.t12, 0], [c.t12, c.t22, 0], [0, 0, c.t33]])
+        return (C - np.trace(C @ np.linalg.inv(Cv)) / 3 * Cv).ravel()
+
+    ref = solve_ivp(rhs, (0, 1), np.eye(3).ravel(), rtol=1e-13, atol=1e-13).y[:, -1]
+    ref = ref.reshape(3, 3)[[0, 0, 1], [0, 1, 1]]
+    errs = [np.max(np.abs(np.array(bdf2_march(C3, Sym3(1.0, 0.0, 1.0, 1.0), dt,
+                                              int(round(1 / dt)),
+                                              lambda c: (c.t11, c.t12, c.t22))) - ref))
+            for dt in dts]
+    assert fitted_order(errs, dts) == pytest.approx(2.0, abs=0.1)

@@ -11,9 +11,10 @@ from ..geometry import bar_mesh
 from ..kinematics import BarKinematics
 from ..model import PhaseFieldModel
 from ..params import BarGeometry, Discretisation, Material, Solver
+from .base import LoadedProblem
 
 
-class BarProblem:
+class BarProblem(LoadedProblem):
     """Bar ``[0, L]`` under a prescribed end displacement ``ubar``.
 
     The nominal stress is the reaction at the right end (unit cross-section), the applied
@@ -37,33 +38,11 @@ class BarProblem:
         self.z.Set(1.0, definedon=self.mesh.Boundaries("right"))
         self.shape = ngs.GridFunction(V)      # homogeneous stretch field x/L (predictor)
         self.shape.Set(ngs.x / L)
-        self.ubar = 0.0
-        self.ubar_n = 0.0
+        self._init_load()
 
     # -- boundary conditions -----------------------------------------------------------------
-    def set_load(self, ubar: float):
-        """Right-end displacement ``ubar``; the interior starts from ``u_n`` plus the homogeneous
-        increment (exact before localisation)."""
-        u = self.model.u
-        u.vec.data = self.model.u_n.vec + (ubar - self.ubar_n) * self.shape.vec
-        self.ubar = ubar
-
     def set_d_boundary(self, value: float):
         raise ValueError("the bar has d = 0 at both ends; no prescribed damage ramp")
-
-    def accept(self):
-        self.model.accept()
-        self.ubar_n = self.ubar
-
-    def restore(self):
-        self.model.restore()
-        self.ubar = self.ubar_n
-
-    def state(self) -> dict:
-        return {"ubar": self.ubar_n}
-
-    def set_state(self, state: dict):
-        self.ubar = self.ubar_n = state["ubar"]
 
     # -- measurements ------------------------------------------------------------------------
     #: nominal stress = reaction / reaction_scale (unit cross-section)
@@ -200,6 +179,8 @@ class BarCase:
             out.update(band_widths(x - 0.5 * self.config.geometry.length, d))
         else:
             hold = [r for r in h if r["phase"] == "hold"]
+            if len(hold) < 3:
+                return out
             ramp_end = [r for r in h if r["phase"] == "ramp"][-1]
             P_inf = equilibrium_stress(ld.stretch)
             tau_a, A, n = relaxation_fit([ramp_end["t"]] + [r["t"] for r in hold],

@@ -1,0 +1,104 @@
+"""Measurements on crack histories: the tip on the symmetry edge, the three phases of the
+crack speed (Fig. 6), the steady speed and the tearing energy (MODEL.md section 6).
+
+Pure numpy on arrays; nothing here knows about meshes or files.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def tip_position(y: np.ndarray, d: np.ndarray, level: float) -> float:
+    """Highest point of an edge (sorted coordinates ``y``, values ``d``) where ``d`` reaches
+    ``level``, linearly interpolated between the last node at or above it and the next one.
+    Returns ``y[0]`` when no node reaches the level."""
+    above = np.flatnonzero(d >= level)
+    if above.size == 0:
+        return float(y[0])
+    j = int(above[-1])
+    if j == len(y) - 1:
+        return float(y[-1])
+    s = (d[j] - level) / (d[j] - d[j + 1])
+    return float(y[j] + s * (y[j + 1] - y[j]))
+
+
+def resample_by_length(t, a, spacing: float = 1.0):
+    """Times at which the (non-decreasing) crack length ``a(t)`` passes a uniform grid of
+    lengths with the given ``spacing``: returns ``(a_grid, t_grid)``."""
+    t = np.asarray(t, float)
+    a = np.maximum.accumulate(np.asarray(a, float))
+    grid = np.arange(math.ceil(a[0] / spacing) * spacing, a[-1] + 1e-12, spacing)
+    # a is non-decreasing: invert by interpolation on its strictly increasing part
+    keep = np.concatenate([[True], np.diff(a) > 0])
+    tg = np.interp(grid, a[keep], t[keep])
+    return grid, tg
+
+
+def local_speed(a_grid, t_grid, half_window: int = 3):
+    """Speed on the length grid, centred differences over ``2 half_window`` grid intervals."""
+    n = len(a_grid)
+    v = np.full(n, np.nan)
+    for k in range(n):
+        i, j = max(0, k - half_window), min(n - 1, k + half_window)
+        if j > i and t_grid[j] > t_grid[i]:
+            v[k] = (a_grid[j] - a_grid[i]) / (t_grid[j] - t_grid[i])
+    return v
+
+
+def steady_window(t, a, tol: float = 0.03, spacing: float = 1.0, half_window: int = 3,
+                  min_length: float = 5.0):
+    """The constant-speed phase of a crack history (Fig. 6), found automatically.
+
+    The local speed ``v(a)`` (see :func:`local_speed`) is scanned for the longest range of
+    crack lengths over which it stays within ``tol`` (relative) of its mean on that range;
+    ties go to the earlier range.  Returns a dict with the range ``a_start, a_end``, the
+    steady ``speed`` (least-squares slope of ``a(t)`` over the range), the spread of ``v`` in
+    it, and the grid (``a_grid``, ``v``) for plots; ``None`` if no range of ``min_length`` is
+    found.
+    """
+    t = np.asarray(t, float)
+    a = np.asarray(a, float)
+    if len(t) < 4 or a[-1] - a[0] < min_length:
+        return None
+    ag, tg = resample_by_length(t, a, spacing)
+    v = local_speed(ag, tg, half_window)
+    best = None
+    n = len(ag)
+    for i in range(n):
+        for j in range(n - 1, i, -1):
+            if best is not None and ag[j] - ag[i] <= best[1] - best[0]:
+                break
+            seg = v[i:j + 1]
+            if np.any(~np.isfinite(seg)):
+                continue
+            m = seg.mean()
+            if np.max(np.abs(seg - m)) <= tol * m:
+                best = (ag[i], ag[j])
+                break
+    if best is None or best[1] - best[0] < min_length:
+        return None
+    a0, a1 = best
+    sel = (a >= a0) & (a <= a1)
+    speed = float(np.polyfit(t[sel], a[sel], 1)[0]) if sel.sum() >= 2 else math.nan
+    inside = (ag >= a0) & (ag <= a1)
+    return {"a_start": float(a0), "a_end": float(a1), "speed": speed,
+            "speed_spread": float(np.ptp(v[inside]) / np.mean(v[inside])),
+            "a_grid": ag, "v": v, "t_grid": tg}
+
+
+def rate_per_length(a, q, a0: float, a1: float) -> float:
+    """``dq/da`` over ``a0 <= a <= a1`` by least squares (e.g. ``-dF/da`` = tearing energy)."""
+    a = np.asarray(a, float)
+    q = np.asarray(q, float)
+    sel = (a >= a0) & (a <= a1)
+    if sel.sum() < 2:
+        return math.nan
+    return float(np.polyfit(a[sel], q[sel], 1)[0])
+
+
+def tearing_energy_analytic(lambda_pre: float, width: float, thickness: float = 1.0) -> float:
+    """Eq. (25): ``Gamma = b w/2 (lambda^2 + lambda^-2 - 2)`` for the width ``b`` (use the
+    half width for the half domain)."""
+    return 0.5 * width * thickness * (lambda_pre ** 2 + lambda_pre ** -2 - 2.0)

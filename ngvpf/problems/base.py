@@ -1,0 +1,53 @@
+"""What the bar and the membrane share: a model, a displacement load ``ubar`` applied through a
+unit load field, and the state kept between steps."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class LoadedProblem:
+    """A problem loaded by one prescribed displacement ``ubar``.
+
+    Subclasses set ``self.model`` (a :class:`~ngvpf.model.PhaseFieldModel`) and ``self.shape``
+    (a displacement field equal to the load's unit displacement on the loaded boundary, zero on
+    the fixed ones, and homogeneous inside, so that ``u_n + dubar * shape`` is exact for a
+    homogeneous body).
+    """
+
+    def _init_load(self):
+        self.ubar = self.ubar_n = self.ubar_prev = 0.0
+        self._u_prev = self.model.u.vec.CreateVector()
+        self._u_prev[:] = 0.0
+
+    def set_load(self, ubar: float, theta: float = 0.0):
+        """Set ``ubar`` and the start point of the step: ``u_n`` plus the homogeneous load
+        increment, plus ``theta`` times the previous step's increment beyond its homogeneous
+        part (linear extrapolation in time, ``theta = dt/dt_prev``; 0 switches it off)."""
+        m = self.model
+        u = m.u.vec
+        u.data = m.u_n.vec + (ubar - self.ubar_n) * self.shape.vec
+        if theta > 0.0:
+            u.data += theta * (m.u_n.vec - self._u_prev)
+            u.data -= (theta * (self.ubar_n - self.ubar_prev)) * self.shape.vec
+            m.predict_damage(theta)
+        self.ubar = ubar
+
+    def accept(self):
+        self._u_prev.data = self.model.u_n.vec
+        self.model.accept()
+        self.ubar_prev, self.ubar_n = self.ubar_n, self.ubar
+
+    def restore(self):
+        self.model.restore()
+        self.ubar = self.ubar_n
+
+    def state(self) -> dict:
+        return {"ubar": self.ubar_n, "ubar_prev": self.ubar_prev,
+                "u_prev": self._u_prev.FV().NumPy().copy(),
+                "d_prev": self.model.d_prev.FV().NumPy().copy()}
+
+    def set_state(self, state: dict):
+        self.ubar = self.ubar_n = state["ubar"]
+        self.ubar_prev = state["ubar_prev"]
+        self._u_prev.FV().NumPy()[:] = state["u_prev"]
+        self.model.d_prev.FV().NumPy()[:] = state["d_prev"]

@@ -1,0 +1,226 @@
+"""The half pure-shear membrane of the paper's Section 5 and its two tests.
+
+Boundary conditions (MODEL.md section 5; the top and bottom ones are ours):
+
+* ``clamp`` (x = 0): ``u1 = -ubar`` (the clamp pulls to the left), ``u2 = 0``;
+* symmetry edge x = half_width (``crack`` and ``ligament``): ``u1 = 0``, ``u2`` free;
+* ``top`` and ``bottom``: rollers, ``u2 = 0``, ``u1`` free.  With the clamped left edge they
+  make the pre-stretch exactly homogeneous pure shear ``F = diag(lambda, 1)``, which is the
+  state eq. (25) assumes far ahead of the crack; the steady tearing energy then matches
+  eq. (25) (tested).
+* ``d = 1`` on ``crack`` once the cut is inserted; ``grad d . n = 0`` elsewhere.
+
+The full-width stretch is ``lambda = 1 + ubar/half_width``; the nominal stress is
+``Pbar = F/(h w)`` with the clamp reaction ``F`` (thickness ``w = 1``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import ngsolve as ngs
+
+from .. import energies, measure
+from ..geometry import membrane_mesh
+from ..kinematics import MembraneKinematics
+from ..model import PhaseFieldModel
+from ..params import Discretisation, Material, MembraneGeometry, Solver
+from .base import LoadedProblem
+
+
+class MembraneProblem(LoadedProblem):
+    """Fields, boundary conditions and measurements of the half specimen."""
+
+    def __init__(self, material: Material, geometry: MembraneGeometry,
+                 discretisation: Discretisation, solver: Solver, mesh=None):
+        self.geom = geometry
+        self.material = material
+        self.mesh = membrane_mesh(geometry) if mesh is None else mesh
+        self.model = PhaseFieldModel(
+            self.mesh, MembraneKinematics, material, discretisation, solver,
+            u_dirichlet={"dirichletx": "clamp|crack|ligament", "dirichlety": "clamp|top|bottom"},
+            d_dirichlet="crack" if material.damage else "")
+        W = geometry.half_width
+        V = self.model.V
+        self.z = ngs.GridFunction(V)            # unit x-displacement of the clamp
+        self.z.Set((1.0, 0.0), definedon=self.mesh.Boundaries("clamp"))
+        self.shape = ngs.GridFunction(V)        # homogeneous stretch field for ubar = 1
+        self.shape.Set((-(W - ngs.x) / W, 0.0))
+        self._init_load()
+        if material.damage:
+            zc = ngs.GridFunction(self.model.D)
+            zc.Set(1.0, definedon=self.mesh.Boundaries("crack"))
+            self.crack_dofs = np.flatnonzero(zc.vec.FV().NumPy() > 0.5)
+        else:
+            self.crack_dofs = np.array([], dtype=int)
+        # vertices of the symmetry edge, sorted upwards (P1 dofs = vertex numbers)
+        xy = np.array([v.point for v in self.mesh.vertices])
+        on = np.flatnonzero(np.abs(xy[:, 0] - W) < 1e-8 * W)
+        self.edge_vertices = on[np.argsort(xy[on, 1])]
+        self.edge_y = xy[self.edge_vertices, 1]
+        self.a_n = geometry.crack_length
+        self.tip_level = 0.5
+
+    # -- boundary conditions -----------------------------------------------------------------
+    def stretch(self) -> float:
+        return 1.0 + self.ubar / self.geom.half_width
+
+    def set_d_boundary(self, value: float):
+        dv = self.model.d.vec.FV().NumPy()
+        dv[self.crack_dofs] = value
+
+    def accept(self):
+        super().accept()
+        self.a_n = self.crack_tip()
+
+    def state(self) -> dict:
+        return {**super().state(), "a": self.a_n}
+
+    def set_state(self, state: dict):
+        super().set_state(state)
+        self.a_n = state["a"]
+
+    # -- measurements ------------------------------------------------------------------------
+    #: nominal stress = reaction / reaction_scale (height x unit thickness)
+    @property
+    def reaction_scale(self) -> float:
+        return self.geom.height
+
+    def reaction(self) -> float:
+        """Clamp force in the pulling direction (from the last Newton residual)."""
+        return -float(ngs.InnerProduct(self.model.newton.r, self.z.vec))
+
+    def crack_tip(self) -> float:
+        if not self.material.damage:
+            return self.geom.crack_length
+        d = self.model.d.vec.FV().NumPy()[self.edge_vertices]
+        return measure.tip_position(self.edge_y, d, self.tip_level)
+
+    def measure(self) -> dict:
+        dv = self.model.d.vec.FV().NumPy()
+        return {"stretch": self.stretch(), "a": self.crack_tip(),
+                "d_max": float(np.max(dv)) if dv.size else 0.0}
+
+
+# ---------------------------------------------------------------------------------------------
+# relaxed-sample cutting (Section 5.2)
+# ---------------------------------------------------------------------------------------------
+class CuttingCase:
+    """Pre-stretch (Cv = C, t in [-2, -1]), insertion of the cut (Cv frozen, d raised on the
+    crack segment, t in [-1, 0]), propagation (all fields evolve, t >= 0) until the tip reaches
+    ``a_stop``.  The propagation phase starts the energy ledger afresh.
+
+    In the elastic limit tau = 0 the insertion keeps ``Cv = C``: a frozen ``Cv`` would make the
+    specimen respond with the hard modulus during the insertion, and the instantaneous
+    relaxation at the start of the propagation would release that energy in a jump that no time
+    step resolves."""
+
+    t_start = -2.0
+
+    def __init__(self, config, mesh=None):
+        self.config = config
+        self.problem = MembraneProblem(config.material, config.geometry,
+                                       config.discretisation, config.solver, mesh=mesh)
+        self.problem.tip_level = config.loading.tip_level
+        g = config.geometry
+        self.ubar_pre = g.half_width * (config.loading.lambda_pre - 1.0)
+        self.a_stop = config.loading.a_stop if config.loading.a_stop is not None \
+            else g.height - 5.0
+
+    def phases(self):
+        from ..stepper import Phase
+        ld = self.config.loading
+        up = self.ubar_pre
+        n1, n2 = ld.prestretch_steps, ld.insert_steps
+
+        def tip_reached(row, st):
+            return row["a"] >= self.a_stop
+
+        return [
+            Phase("prestretch", "relaxed", t_end=-1.0, load=lambda t: up * min(t + 2.0, 1.0),
+                  dt_limit=lambda t: 1.0 / n1, dt_start=1.0 / n1, dt_max=1.0 / n1,
+                  damage=False),
+            Phase("insert", "relaxed" if self.config.material.tau == 0 else "frozen",
+                  t_end=0.0, load=lambda t: up,
+                  d_boundary=lambda t: min(max(t + 1.0, 0.0), 1.0),
+                  dt_limit=lambda t: 1.0 / n2, dt_start=1.0 / n2, dt_max=1.0 / n2,
+                  damage=False, check_balance=False),
+            Phase("propagation", "evolve", t_end=ld.t_max, load=lambda t: up,
+                  stop=tip_reached, dt_start=self.config.solver.dt0),
+        ]
+
+    def begin_phase(self, index, stepper):
+        if index == 2:
+            e = self.problem.model.energies_now()
+            stepper.ledger.start(e["E_stored"], e["E_frac"])
+
+    # -- results -----------------------------------------------------------------------------
+    def propagation_rows(self, history):
+        return [r for r in history if r["phase"] == "propagation"]
+
+    def summarize(self, stepper) -> dict:
+        cfg = self.config
+        rows = self.propagation_rows(stepper.history)
+        g = cfg.geometry
+        lam = cfg.loading.lambda_pre
+        out = {"lambda_pre": lam, "beta": cfg.material.beta, "chi": cfg.material.chi,
+               "tau": cfg.material.tau, "band_h": g.band_h, "order_u": cfg.discretisation.order_u,
+               "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width),
+               "a_final": rows[-1]["a"] if rows else g.crack_length,
+               "t_final": rows[-1]["t"] if rows else 0.0}
+        led = stepper.ledger
+        released = led.E0 - led.E
+        out["energy_released"] = released
+        out["energy_balance_residual"] = led.residual
+        out["energy_balance_error"] = abs(led.residual) / released if released > 0 else math.nan
+        if len(rows) < 4:
+            return out
+        t = np.array([r["t"] for r in rows])
+        a = np.array([r["a"] for r in rows])
+        win = measure.steady_window(t, a)
+        if win is None:
+            out.update(steady_speed=None, tearing_energy=None, tearing_energy_viscous=None,
+                       tearing_energy_fracture=None, phases=None)
+            return out
+        a0, a1 = win["a_start"], win["a_end"]
+        E = np.array([r["E_stored"] for r in rows])
+        Dv = np.array([r["D_v"] for r in rows])
+        Df = np.array([r["W_frac"] + r["D_d"] for r in rows])
+        gam = -measure.rate_per_length(a, E, a0, a1)
+        gam_v = measure.rate_per_length(a, Dv, a0, a1)
+        gam_f = measure.rate_per_length(a, Df, a0, a1)
+        out.update({
+            "steady_speed": win["speed"], "steady_speed_spread": win["speed_spread"],
+            "phases": {"acceleration": [g.crack_length, a0], "steady": [a0, a1],
+                       "final": [a1, float(a[-1])]},
+            "tearing_energy": gam, "tearing_energy_viscous": gam_v,
+            "tearing_energy_fracture": gam_f,
+            "tearing_energy_error": gam / out["tearing_energy_analytic"] - 1.0,
+        })
+        return out
+
+    def on_step(self, row, stepper, out):
+        """Field snapshots when the tip passes one of ``loading.snapshots``."""
+        if out is None or row["phase"] != "propagation" or len(stepper.history) < 2:
+            return
+        a_old = stepper.history[-2]["a"] if stepper.history[-2]["phase"] == "propagation" \
+            else self.config.geometry.crack_length
+        for level in self.config.loading.snapshots:
+            if a_old < level <= row["a"]:
+                self.snapshot(out / "fields", f"a{level:g}", row)
+
+    def snapshot(self, folder, name, row):
+        from .. import fields, plots, results
+        p = self.problem
+        f = fields.field_functions(p.model, p._u_prev, row["dt"], self.config.loading.lambda_pre)
+        fields.write_vtk(p.mesh, f, folder / name)
+        data = fields.vertex_values(p.mesh, f)
+        buf = __import__("io").BytesIO()
+        np.savez_compressed(buf, **data, a=row["a"], t=row["t"])
+        results.atomic_write_bytes(folder / f"{name}.npz", buf.getvalue())
+        plots.membrane_fields(data, row["a"], self.config.geometry.half_width,
+                              folder / f"{name}.png",
+                              title=f"a = {row['a']:.2f}, t = {row['t']:.3f}")
+
+    def write_outputs(self, stepper, out):
+        pass

@@ -1,0 +1,91 @@
+"""Relaxed-sample cutting (paper Section 5.2, Figs. 6 and 7): one run.
+
+The half pure-shear membrane [0, 40] x [0, 100] is pre-stretched to lambda_pre with Cv = C,
+the cut y <= 10 on the symmetry edge is inserted (d raised to 1 with Cv frozen), and the crack
+runs up the symmetry edge at fixed clamp displacement until its tip reaches a = 95.  The tip is
+where d = 0.5 on the symmetry edge (interpolated); the steady speed is the slope of a(t) over
+the constant-speed phase, found automatically (the local speed stays within 3 % of its mean);
+the tearing energy is Gamma = -dF/da over that phase, split into Gamma_v = dD_v/da and
+Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for the half domain.
+
+    python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
+                              [--tau T] [--band-h H] [--order P] [--dt DT]
+
+Writes ``DIR/config.json``, ``DIR/history.csv``, ``DIR/summary.json`` (``steady_speed``,
+``tearing_energy``, ``tearing_energy_viscous``, ``tearing_energy_fracture``,
+``tearing_energy_analytic``, ``energy_balance_error``, ``dofs``, ``steps``, ``wall_time_s``,
+the phases of Fig. 6), ``DIR/fig6_speed.png`` and ``DIR/crack.csv``.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from ngvpf import plots, results  # noqa: E402
+from ngvpf.params import (CuttingLoading, CuttingRun, Discretisation, Material,  # noqa: E402
+                          MembraneGeometry, Solver)
+from ngvpf.runner import run  # noqa: E402
+from ngvpf.study import main_guard, progress_printer, study_parser  # noqa: E402
+
+#: the default run: elastic limit of the paper's base case (chi = 15, lambda_pre = 2)
+DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1, dt=None)
+
+
+def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1,
+                   dt=None, quick=False, **solver_changes) -> CuttingRun:
+    """The cutting run with the given parameters.
+
+    ``dt = None`` lets the step follow the damage rate (``dd_target``); a number fixes the step
+    (for convergence sequences).  ``quick``: a shorter specimen (height 40, crack stopped at
+    a = 30), a coarser band (0.5) and a looser step control, for tests.
+    """
+    geom = dict(band_h=band_h)
+    load = dict(lambda_pre=lambda_pre)
+    solver = dict(dt0=1e-3, dt_max=0.05, scheme="coupled", compile="real")
+    if quick:
+        geom.update(height=40.0, band_h=max(band_h, 0.5), coarse_h=4.0)
+        load.update(a_stop=30.0, snapshots=(20.0,))
+        solver.update(compile="fast")
+    if dt is not None:
+        solver.update(dt0=dt, dt_max=dt, dt_grow=1.0, dd_max=1.0, dd_target=1.0)
+    solver.update(solver_changes)
+    return CuttingRun(material=Material(beta=beta, chi=chi, tau=tau),
+                      geometry=MembraneGeometry(**geom),
+                      discretisation=Discretisation(order_u=order),
+                      solver=Solver(**solver), loading=CuttingLoading(**load))
+
+
+def write_crack_outputs(out: Path, summary: dict):
+    h = [r for r in results.read_csv(out / "history.csv") if r["phase"] == "propagation"]
+    t = [r["t"] for r in h]
+    a = [r["a"] for r in h]
+    results.write_columns(out / "crack.csv", t=t, a=a)
+    plots.crack_speed(t, a, summary, out / "fig6_speed.png")
+
+
+def main(argv=None):
+    p = study_parser("cutting", __doc__.split("\n")[0])
+    p.add_argument("--lambda-pre", type=float, default=DEFAULTS["lambda_pre"])
+    p.add_argument("--beta", type=float, default=DEFAULTS["beta"])
+    p.add_argument("--chi", type=float, default=DEFAULTS["chi"])
+    p.add_argument("--tau", type=float, default=DEFAULTS["tau"])
+    p.add_argument("--band-h", type=float, default=DEFAULTS["band_h"])
+    p.add_argument("--order", type=int, default=DEFAULTS["order"])
+    p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
+    args = p.parse_args(argv)
+    cfg = cutting_config(args.lambda_pre, args.beta, args.chi, args.tau, args.band_h,
+                         args.order, args.dt, quick=args.quick)
+    log = None if args.quiet else progress_printer("cutting")
+    res = run(cfg, args.out, overwrite=args.overwrite, resume=args.resume, log=log,
+              threads=args.threads)
+    write_crack_outputs(args.out, res.summary)
+    s = res.summary
+    print(f"steady speed {s.get('steady_speed')}, tearing energy {s.get('tearing_energy')} "
+          f"(analytic {s['tearing_energy_analytic']:.4g}), {s['steps']} steps, "
+          f"{s['wall_time_s']:.0f} s -> {args.out}")
+
+
+if __name__ == "__main__":
+    main_guard(main)

@@ -1,0 +1,113 @@
+"""Failures, checkpoints, resume and reproducibility of runs (issue: reliability)."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ngvpf import results
+from ngvpf.params import BarGeometry, BarLoading, BarRun, Material, Solver
+from ngvpf.runner import OutputDirError, run
+from ngvpf.stepper import StepFailure
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL_BAR = BarGeometry(length=10.0, h_fine=0.1, fine_half_width=2.0, h_coarse=1.0)
+
+
+def relax_cfg(**solver):
+    return BarRun(material=Material(beta=1.0, chi=math.inf, tau=1.0), geometry=SMALL_BAR,
+                  loading=BarLoading(kind="relaxation", stretch=2.0, ramp_time=1e-2,
+                                     hold_time=0.3, hold_dt=0.01, dlog_max=0.02),
+                  solver=Solver(**solver))
+
+
+def numeric_columns(rows):
+    """The physical columns: timings vary, and the solver residuals (Newton decrement, last
+    d change of the alternation, KKT residual) sit at round-off level (1e-30 for the squared
+    decrement), where a fresh factorisation after a resume and the pattern-reusing update of
+    an uninterrupted run legitimately differ."""
+    skip = ("t_wall", "t_assembly", "t_factorisation", "t_cv_update", "t_damage",
+            "newton_decrement", "stagger_dd", "kkt")
+    return [{k: v for k, v in r.items() if k not in skip and isinstance(v, float)} for r in rows]
+
+
+def assert_rows_close(a, b, rel=1e-10):
+    assert len(a) == len(b)
+    for ra, rb in zip(numeric_columns(a), numeric_columns(b)):
+        for k in ra:
+            assert ra[k] == pytest.approx(rb[k], rel=rel, abs=1e-300), k
+
+
+def test_solver_failure_ends_with_failed_summary_and_checkpoint(tmp_path):
+    """Large ramp steps on a bar with a strong weak spot (the homogeneous predictor is far off)
+    and a one-iteration Newton with one allowed cut: the run stops with status failed and the
+    reason, a readable checkpoint at the last good step, the history up to that step."""
+    geom = SMALL_BAR.replace(weak_factor=0.5)
+    cfg = BarRun(material=Material(beta=1.0, chi=math.inf, tau=1.0), geometry=geom,
+                 loading=BarLoading(kind="relaxation", stretch=30.0, ramp_time=1e-3,
+                                    hold_time=1.0, dlog_max=0.1),
+                 solver=Solver(newton_maxit=2, max_cuts=1, dt0=1e-7, dt_min=1e-12,
+                               dt_grow=4.0))
+    with pytest.raises(StepFailure, match="failed after 1 cut"):
+        run(cfg, tmp_path)
+    s = results.read_json(tmp_path / "summary.json")
+    assert s["status"] == "failed" and "Newton did not converge" in s["reason"]
+    ck = results.load_pickle(tmp_path / "checkpoint.pkl")
+    h = results.read_csv(tmp_path / "history.csv")
+    assert ck["stepper"]["step"] == len(h) == s["steps"] > 3
+    assert ck["stepper"]["t"] == pytest.approx(h[-1]["t"], rel=1e-15)
+
+
+def test_two_identical_runs_give_identical_summaries(tmp_path):
+    a = run(relax_cfg(), tmp_path / "a").summary
+    b = run(relax_cfg(), tmp_path / "b").summary
+    for k in a:
+        if k in ("wall_time_s",):
+            continue
+        assert a[k] == b[k], k
+
+
+def test_output_directory_guards(tmp_path):
+    run(relax_cfg(), tmp_path)
+    with pytest.raises(OutputDirError, match="already holds the same run"):
+        run(relax_cfg(), tmp_path)
+    with pytest.raises(OutputDirError, match="already holds a different run"):
+        run(relax_cfg(dt_grow=1.1), tmp_path)
+    run(relax_cfg(dt_grow=1.1), tmp_path, overwrite=True)
+    # a path below a regular file can never be created (permissions would not bind for root)
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(OutputDirError, match="is not writable"):
+        run(relax_cfg(), tmp_path / "afile" / "out")
+
+
+def test_resume_in_process_matches_uninterrupted(tmp_path):
+    """Stop a run after a checkpoint (by a failing hook), resume it: same history."""
+    ref = run(relax_cfg(), tmp_path / "ref")
+    from ngvpf.runner import Run, _prepare_dir
+    cfg = relax_cfg()
+    out = tmp_path / "cut"
+    _prepare_dir(out, cfg, False, False)
+    r = Run(cfg, out, checkpoint_every=7)
+    r.start(False)
+
+    class Stop(Exception):
+        pass
+
+    orig = r._on_step
+
+    def hook(row):
+        orig(row)
+        if row["step"] == 17:
+            raise Stop()
+    r.stepper.on_step = hook
+    with pytest.raises(Stop):
+        r.execute()
+    res = run(cfg, out, resume=True)
+    h = results.read_csv(out / "history.csv")
+    assert_rows_close(h, results.read_csv(tmp_path / "ref" / "history.csv"))
+    assert res.summary["apparent_time"] == pytest.approx(ref.summary["apparent_time"], rel=1e-10)
