@@ -122,7 +122,7 @@ def membrane_fields(data: dict, a: float, half_width: float, path, title: str = 
     x, y, tri = data["x"], data["y"], data["tri"]
     w, h = crop
     x0, y0 = half_width - w, a - 0.6 * h
-    keep = np.all((x[tri] >= x0 - 1) & (y[tri] >= y0 - 1) & (y[tri] <= y0 + h + 1), axis=1)
+    keep = np.any((x[tri] >= x0) & (y[tri] >= y0) & (y[tri] <= y0 + h), axis=1)
     tr = mtri.Triangulation(x, y, tri[keep])
     names = [n for n in names if n in data]
     fig, axes = plt.subplots(1, len(names), figsize=(2.6 * len(names), 5))
@@ -244,7 +244,7 @@ def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
             x0, y0 = half_width - w, a - 0.6 * h
             tri = data["tri"]
             x, y = data["x"], data["y"]
-            keep = np.all((x[tri] >= x0 - 1) & (y[tri] >= y0 - 1) & (y[tri] <= y0 + h + 1), axis=1)
+            keep = np.any((x[tri] >= x0) & (y[tri] >= y0) & (y[tri] <= y0 + h), axis=1)
             c = ax.tripcolor(mtri.Triangulation(x, y, tri[keep]), data[name], shading="gouraud")
             ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h), ax.set_aspect("equal")
             fig.colorbar(c, ax=ax, shrink=0.6)

@@ -256,6 +256,19 @@ class ProjectedNewton:
         self.r = gfx.vec.CreateVector()
         self.p = gfx.vec.CreateVector()
         self.trial = gfx.vec.CreateVector()
+        self._inv = None
+        self._inv_key = None
+
+    def _inverse(self, mask: np.ndarray):
+        """Factorisation of the Hessian on the free dofs ``mask``; the symbolic analysis is
+        reused while the mask (active set) and the matrix object stay the same."""
+        key = (mask.tobytes(), id(self.form.mat))
+        if self._inv is not None and key == self._inv_key and self.inverse == "sparsecholesky":
+            self._inv.Update()
+        else:
+            self._inv = self.form.mat.Inverse(ngs.BitArray(mask), inverse=self.inverse)
+            self._inv_key = key
+        return self._inv
 
     def _project(self, vec, lower, upper):
         a = vec.FV().NumPy()
@@ -285,7 +298,7 @@ class ProjectedNewton:
             mask = self.free.copy()
             mask[sl] &= ~active
             t0 = time.perf_counter()
-            inv = form.mat.Inverse(ngs.BitArray(mask), inverse=self.inverse)
+            inv = self._inverse(mask)
             p.data = inv * r
             dec = ngs.InnerProduct(p, r)
             self.timers.factorisation += time.perf_counter() - t0
@@ -299,10 +312,18 @@ class ProjectedNewton:
             prev_active = active
             step = 1.0
             t0 = time.perf_counter()
+            # in the quadratic regime the full step is taken without the energy comparison
+            # (if it needs no projection and is admissible)
+            quadratic = dec <= 1e-8 * max(abs(energy), 1.0)
             for _ in range(self.max_halvings):
                 trial.data = x - step * p
+                ta = trial.FV().NumPy()[sl]
+                inside = bool(np.all((ta[fd] >= lower[fd]) & (ta[fd] <= upper[fd])))
                 self._project(trial, lower, upper)
                 if self.admissible is None or self.admissible(trial):
+                    if quadratic and step == 1.0 and inside:
+                        e_new = energy - 0.5 * dec
+                        break
                     e_new = form.Energy(trial)
                     if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
                         break
@@ -311,8 +332,22 @@ class ProjectedNewton:
                 self.timers.assembly += time.perf_counter() - t0
                 raise SolverError("coupled line search failed",
                                   f"iteration {it}, decrement {dec:.3e}")
-            self.timers.assembly += time.perf_counter() - t0
             x.data = trial
             energy = e_new
+            # converged already?  With the gradient at the new point, the active set there and
+            # the factorisation just used (valid if the active set is the same), the decrement
+            # is a sharp estimate near the solution and saves the assembly of a final check.
+            form.Apply(x, r)
+            self.timers.assembly += time.perf_counter() - t0
+            xa, ra = x.FV().NumPy(), r.FV().NumPy()
+            d, rd = xa[sl], ra[sl]
+            act_new = fd & (((d <= lower) & (rd > 0)) | ((d >= upper) & (rd < 0)))
+            if np.array_equal(act_new, active):
+                t0 = time.perf_counter()
+                p.data = inv * r
+                dec_est = ngs.InnerProduct(p, r)
+                self.timers.factorisation += time.perf_counter() - t0
+                if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
+                    return CoupledInfo(it, dec_est, int(active.sum()))
         raise SolverError("coupled Newton did not converge",
                           f"{self.maxit} iterations, squared decrement {dec:.3e}")

@@ -31,6 +31,8 @@ def study_parser(name: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None,
                    help="NGSolve threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--checkpoint-every", type=int, default=200, metavar="N",
+                   help="write a checkpoint every N steps (and every 5 minutes)")
     return p
 
 
@@ -66,7 +68,7 @@ def run_cases(cases: dict, out: Path, args) -> dict:
         print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
         log = None if args.quiet else progress_printer(name)
         res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,
-                  threads=args.threads)
+                  threads=args.threads, checkpoint_every=args.checkpoint_every)
         summaries[name] = res.summary
         print(f"[{name}] {res.summary['status']}: {res.summary['steps']} steps, "
               f"{res.summary['wall_time_s']:.1f} s", flush=True)

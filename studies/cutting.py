@@ -9,7 +9,8 @@ the tearing energy is Gamma = -dF/da over that phase, split into Gamma_v = dD_v/
 Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for the half domain.
 
     python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
-                              [--tau T] [--band-h H] [--order P] [--dt DT]
+                              [--tau T] [--band-h H] [--order P] [--dt DT] [--a-stop A]
+                              [--resume] [--overwrite] [--checkpoint-every N]
 
 Writes ``DIR/config.json``, ``DIR/history.csv``, ``DIR/summary.json`` (``steady_speed``,
 ``tearing_energy``, ``tearing_energy_viscous``, ``tearing_energy_fracture``,
@@ -38,15 +39,21 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
     """The cutting run with the given parameters.
 
     ``dt = None`` lets the step follow the damage rate (``dd_target``); a number fixes the step
-    (for convergence sequences).  ``quick``: a shorter specimen (height 40, crack stopped at
-    a = 30), a coarser band (0.5) and a looser step control, for tests.
+    (for convergence sequences).  ``quick``: a reduced specimen for tests and demos (half width
+    20, height 30, initial crack 5, band 1.5 wide, crack stopped at a = 20), not the paper's.
+    A band coarser than 0.25 is not a shortcut: at 0.5 the crack does not run at all at
+    lambda_pre = 2 (the tip is too blunt to reach the damage threshold).
     """
     geom = dict(band_h=band_h)
     load = dict(lambda_pre=lambda_pre)
-    solver = dict(dt0=1e-3, dt_max=0.05, scheme="coupled", compile="real")
+    # converged step control: BDF2 with at most ~0.1 change of d per step (tested: 0.25 % from
+    # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that)
+    solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
+                  dd_target=0.1, dd_max=0.2, newton_tol=1e-14)
     if quick:
-        geom.update(height=40.0, band_h=max(band_h, 0.5), coarse_h=4.0)
-        load.update(a_stop=30.0, snapshots=(20.0,))
+        geom.update(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5,
+                    coarse_h=3.0)
+        load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")
     if dt is not None:
         solver.update(dt0=dt, dt_max=dt, dt_grow=1.0, dd_max=1.0, dd_target=1.0)
@@ -74,12 +81,16 @@ def main(argv=None):
     p.add_argument("--band-h", type=float, default=DEFAULTS["band_h"])
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
+    p.add_argument("--a-stop", type=float, default=None,
+                   help="crack length that ends the run (default: height - 5; quick: 20)")
     args = p.parse_args(argv)
     cfg = cutting_config(args.lambda_pre, args.beta, args.chi, args.tau, args.band_h,
                          args.order, args.dt, quick=args.quick)
+    if args.a_stop is not None:
+        cfg = cfg.replace(loading=cfg.loading.replace(a_stop=args.a_stop))
     log = None if args.quiet else progress_printer("cutting")
     res = run(cfg, args.out, overwrite=args.overwrite, resume=args.resume, log=log,
-              threads=args.threads)
+              threads=args.threads, checkpoint_every=args.checkpoint_every)
     write_crack_outputs(args.out, res.summary)
     s = res.summary
     print(f"steady speed {s.get('steady_speed')}, tearing energy {s.get('tearing_energy')} "

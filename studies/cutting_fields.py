@@ -42,7 +42,7 @@ def main(argv=None):
     p.add_argument("--cases", type=Path, default=Path("results") / "cutting_cases")
     args = p.parse_args(argv)
     sets = QUICK_SETS if args.quick else SETS
-    snap = 20.0 if args.quick else 50.0
+    snap = 15.0 if args.quick else 50.0
     out = {}
     for fig, (params, names) in sets.items():
         cases = {case_name(b, t, lam, args.quick): cutting_config(lambda_pre=lam, beta=b, tau=t,

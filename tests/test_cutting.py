@@ -51,3 +51,43 @@ def test_cutting_input_checks():
         MembraneGeometry(band_h=0.6)
     with pytest.warns(UserWarning, match=r"band_h = 0.4 is coarser than l_f/4"):
         MembraneGeometry(band_h=0.4)
+
+
+def crack_time(history, level):
+    rows = [r for r in history if r["phase"] == "propagation"]
+    a = np.maximum.accumulate([r["a"] for r in rows])
+    return float(np.interp(level, a, [r["t"] for r in rows]))
+
+
+@pytest.mark.slow
+def test_quick_cutting_regression():
+    """Reduced cutting run (half width 20, height 30, a0 = 5, band h = 0.25, elastic, chi = 15,
+    lambda_pre = 2, crack stopped at a = 20) at the default step control (BDF2, dd 0.1).
+
+    Gold values from this configuration (2026-12-14).  The dt -> 0 limit of the time to reach
+    a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163, 17.173, 17.176; backward
+    Euler extrapolates to 17.178); the default is 0.25 % early.
+    """
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    from ngvpf.runner import run
+
+    res = run(cutting_config(beta=5.0, tau=0.0, quick=True), None)
+    s, h = res.summary, res.history
+    assert s["status"] == "ok" and s["reached_a_stop"]
+    t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
+    # regression: 1e-6 relative covers round-off differences between machines only
+    assert t15 == pytest.approx(14.350932, rel=1e-6)
+    assert t19 == pytest.approx(17.133934, rel=1e-6)
+    # physics: within 0.5 % of the dt -> 0 limit (measured 0.25 %)
+    assert t19 == pytest.approx(17.177, rel=5e-3)
+    # the stored energy released per unit crack advance over a in [10, 19] is the tearing energy
+    # of eq. (25) for this half width (22.5) within 2 % (measured 1.3 % low: the crack is still
+    # accelerating in this short specimen, no steady phase)
+    rows = [r for r in h if r["phase"] == "propagation" and 10 <= r["a"] <= 19]
+    gam = -np.polyfit([r["a"] for r in rows], [r["E_stored"] for r in rows], 1)[0]
+    assert gam == pytest.approx(measure.tearing_energy_analytic(2.0, 20.0), rel=2e-2)
+    # energy balance over the propagation: below 1 % of the energy released
+    assert s["energy_balance_error"] < 0.01

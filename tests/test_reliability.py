@@ -111,3 +111,40 @@ def test_resume_in_process_matches_uninterrupted(tmp_path):
     h = results.read_csv(out / "history.csv")
     assert_rows_close(h, results.read_csv(tmp_path / "ref" / "history.csv"))
     assert res.summary["apparent_time"] == pytest.approx(ref.summary["apparent_time"], rel=1e-10)
+
+
+@pytest.mark.slow
+def test_sigkill_during_propagation_then_resume(tmp_path):
+    """A reduced cutting run killed with SIGKILL during crack propagation, then resumed with
+    --resume: its history and summary match an uninterrupted run to 1e-10 relative."""
+    script = ROOT / "studies" / "cutting.py"
+    common = [sys.executable, str(script), "--quick", "--a-stop", "8", "--quiet",
+              "--checkpoint-every", "10"]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "NGVPF_THREADS": "1"}
+    subprocess.run(common + ["--out", str(tmp_path / "ref")], check=True, env=env, timeout=900)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(common + ["--out", str(out)], env=env)
+    hist = out / "history.csv"
+    deadline = time.time() + 600
+    try:
+        while time.time() < deadline:
+            time.sleep(0.5)
+            if hist.exists():
+                rows = hist.read_text().splitlines()
+                prop = [r for r in rows if ",propagation," in r]
+                if len(prop) >= 25:
+                    break
+        else:
+            pytest.fail("the run did not reach the propagation phase in time")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert not (out / "summary.json").exists()
+    subprocess.run(common + ["--out", str(out), "--resume"], check=True, env=env, timeout=900)
+    assert_rows_close(results.read_csv(hist), results.read_csv(tmp_path / "ref" / "history.csv"))
+    a = results.read_json(out / "summary.json")
+    b = results.read_json(tmp_path / "ref" / "summary.json")
+    for k, v in b.items():
+        if k == "wall_time_s" or not isinstance(v, float):
+            continue
+        assert a[k] == pytest.approx(v, rel=1e-10), k

@@ -167,7 +167,9 @@ class CuttingCase:
                "tau": cfg.material.tau, "band_h": g.band_h, "order_u": cfg.discretisation.order_u,
                "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width),
                "a_final": rows[-1]["a"] if rows else g.crack_length,
-               "t_final": rows[-1]["t"] if rows else 0.0}
+               "t_final": rows[-1]["t"] if rows else 0.0,
+               "a_stop": self.a_stop}
+        out["reached_a_stop"] = bool(out["a_final"] >= self.a_stop)
         led = stepper.ledger
         released = led.E0 - led.E
         out["energy_released"] = released

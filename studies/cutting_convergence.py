@@ -1,0 +1,77 @@
+"""Convergence of the steady crack speed of the elastic cutting case (tau = 0, chi = 15,
+lambda_pre = 2) in the time step and in the mesh, beside the paper's 5.32 and a paper-like
+discretisation (P1, band h = 0.1, fixed dt = 0.04, backward Euler, as in the paper's Appendix).
+
+Sequences (each a cutting run, shared with the other cutting studies through ``--cases``):
+
+* step: BDF2 with the damage change per step ``dd_target`` = 0.2, 0.1, 0.05 at band h = 0.25;
+* mesh: band h = 0.5, 0.25, 0.125 at dd_target = 0.1;
+* paper-like: P1, h = 0.1, dt = 0.04, backward Euler.
+
+    python studies/cutting_convergence.py [--quick] [--out DIR] [--cases DIR] [--only NAMES]
+
+Writes ``DIR/convergence.csv`` and ``DIR/summary.json``: per run the steady speed, the change to
+the previous member of its sequence, wall time and steps.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from cutting import cutting_config  # noqa: E402
+from cutting_tau_beta import case_name  # noqa: E402
+from ngvpf import results  # noqa: E402
+from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
+
+PAPER_SPEED = 5.32
+
+
+def configs(quick=False):
+    """Name -> (sequence, value, config); the default run (h = 0.25, dd = 0.1) carries the name
+    of the other cutting studies' elastic case, so it is computed once."""
+    base = case_name(5.0, 0.0, 2.0, quick)
+    cases = {}
+    for dd in (0.2, 0.1, 0.05):
+        name = base if dd == 0.1 else f"{base}_dd{dd:g}"
+        cases[name] = ("step", dd, cutting_config(tau=0.0, quick=quick) if dd == 0.1 else
+                       cutting_config(tau=0.0, quick=quick, dd_target=dd, dd_max=min(1.0, 2 * dd)))
+    for h in (0.5, 0.125):
+        cases[f"{base}_h{h:g}"] = ("mesh", h, cutting_config(tau=0.0, band_h=h, quick=quick))
+    cases[f"{base}_paperlike"] = ("paper", 0.1, cutting_config(
+        tau=0.0, band_h=0.1, dt=0.04, quick=quick, time_scheme="euler"))
+    return cases
+
+
+def main(argv=None):
+    p = study_parser("cutting_convergence", __doc__.split("\n")[0])
+    p.add_argument("--cases", type=Path, default=Path("results") / "cutting_cases")
+    p.add_argument("--only", type=str, default=None,
+                   help="comma-separated case names to run (the others are read if present)")
+    args = p.parse_args(argv)
+    allc = configs(args.quick)
+    pick = set(args.only.split(",")) if args.only else set(allc)
+    summaries = run_cases({k: v[2] for k, v in allc.items() if k in pick}, args.cases, args)
+    rows = []
+    for name, (seq, val, cfg) in allc.items():
+        f = args.cases / name / "summary.json"
+        s = summaries.get(name) or (results.read_json(f) if f.exists() else None)
+        if s is None:
+            continue
+        rows.append({"case": name, "sequence": seq, "value": val,
+                     "band_h": cfg.geometry.band_h, "dd_target": cfg.solver.dd_target,
+                     "time_scheme": cfg.solver.time_scheme,
+                     "steady_speed": s.get("steady_speed"), "tearing_energy": s.get("tearing_energy"),
+                     "energy_balance_error": s.get("energy_balance_error"),
+                     "steps": s.get("steps"), "wall_time_s": s.get("wall_time_s"),
+                     "dofs_u": s.get("dofs", {}).get("u")})
+    args.out.mkdir(parents=True, exist_ok=True)
+    results.write_csv(args.out / "convergence.csv", rows)
+    write_study_summary(args.out, {"study": "cutting_convergence", "quick": args.quick,
+                                   "paper_speed": PAPER_SPEED, "runs": rows})
+
+
+if __name__ == "__main__":
+    main_guard(main)
