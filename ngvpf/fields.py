@@ -22,8 +22,26 @@ import ngsolve as ngs
 from . import energies
 
 
+def project(model, cf, order: int | None = None):
+    """L2 projection of ``cf`` onto discontinuous polynomials of ``order`` (default: the
+    quadrature-point space's order minus one), integrated with the rule of ``Cv``.
+
+    Anything that reads ``Cv`` can only be evaluated at its quadrature points; the projection
+    makes it a field that can be evaluated anywhere (VTK, plots, profiles).
+    """
+    order = max(model.cv.order - 1, 0) if order is None else order
+    L = ngs.L2(model.mesh, order=order)
+    u, v = L.TnT()
+    m = ngs.BilinearForm(u * v * model.dx).Assemble()
+    f = ngs.LinearForm(cf * v * model.dx).Assemble()
+    gf = ngs.GridFunction(L)
+    gf.vec.data = m.mat.Inverse(inverse="sparsecholesky") * f.vec
+    return gf
+
+
 def field_functions(model, u_prev_vec, dt: float, lambda_pre: float | None = None) -> dict:
-    """CoefficientFunctions of the snapshot fields of ``model`` (current accepted state)."""
+    """Fields of ``model`` (current accepted state): CoefficientFunctions, and projections
+    (:func:`project`) of those that read ``Cv``."""
     F = model.kin.deformation(model.u)
     C = model.kin.right_cauchy_green(F)
     g = model.m * model.g(model.d)
@@ -35,10 +53,10 @@ def field_functions(model, u_prev_vec, dt: float, lambda_pre: float | None = Non
     P_eq = (g * energies.psi_eq(C)).Diff(F)
     out["P_eq"] = P_eq[0, 0]
     if model.mat.beta > 0:
-        psi_neq = g * energies.psi_neq(C, model.cv.tensor(), model.mat.beta)
-        P_neq = psi_neq.Diff(F)
-        out["P_neq"] = P_neq[0, 0]
-        out["P"] = P_eq[0, 0] + P_neq[0, 0]
+        psi_neq_cf = g * energies.psi_neq(C, model.cv.tensor(), model.mat.beta)
+        out["P_neq"] = project(model, psi_neq_cf.Diff(F)[0, 0])
+        out["P"] = P_eq[0, 0] + out["P_neq"]
+        psi_neq = project(model, psi_neq_cf)
     else:
         psi_neq = 0.0 * model.d
         out["P_neq"] = 0.0 * model.d

@@ -554,6 +554,10 @@ class CuttingLoading(_Params):
     snapshots : tuple of float
         Crack lengths at which the fields are written (VTK for ParaView, vertex data and a PNG
         cropped around the tip).
+    insert_viscous : str
+        Viscous strain during the insertion of the cut: ``"frozen"`` (the paper: the cut is
+        instantaneous on the viscous time scale) or ``"relaxed"`` (Cv = C: a cut inserted slowly
+        enough for the material to relax; always used for tau = 0).
     """
 
     lambda_pre: float = 2.0
@@ -563,9 +567,11 @@ class CuttingLoading(_Params):
     a_stop: float | None = None
     tip_level: float = 0.5
     snapshots: tuple = (50.0,)
+    insert_viscous: str = "frozen"
 
     def __post_init__(self):
         o = "CuttingLoading"
+        check_choice(o, "insert_viscous", self.insert_viscous, {"frozen", "relaxed"})
         if not isinstance(self.snapshots, (tuple, list)):
             raise ParameterError(f"{o}.snapshots must be a list of crack lengths, got "
                                  f"{self.snapshots!r}")
@@ -581,6 +587,61 @@ class CuttingLoading(_Params):
             _set(self, "a_stop", check_real(o, "a_stop", self.a_stop, 0.0, lo_open=True))
         _set(self, "tip_level", check_real(o, "tip_level", self.tip_level, 0.0, 1.0,
                                            lo_open=True, hi_open=True))
+
+
+@dataclass(frozen=True)
+class PrenotchedLoading(_Params):
+    """Stretching of the pre-notched membrane (Section 5.3): ``d = 1`` on the crack segment from
+    the start, ``Cv = I`` at rest, clamp displacement so that the full-width stretch is
+    ``lambda = 1 + lambdadot t``.
+
+    Parameters
+    ----------
+    lambdadot : float
+        Stretch rate (per ``tau_d``), in ``(0, 10]``.
+    dlam_max : float
+        Largest stretch increment per step, in ``(0, 0.1]``.
+    lambda_max : float
+        The run ends at this stretch at the latest.
+    stop_ratio : float
+        The run ends when the nominal stress has fallen below this fraction of its peak
+        ("well past the peak"), in ``(0, 1)``.
+    onset_margin : float
+        Damage onset is the first step with ``d > onset_level`` at a point more than this
+        distance above the pre-crack tip (beyond the AT1 halo of the prescribed crack).
+    onset_level : float
+        See ``onset_margin``.
+    tip_level : float
+        Level of ``d`` that defines the crack tip on the symmetry edge.
+    profile_length : float
+        Length of the line ahead of the tip along which the stress profiles are taken.
+    """
+
+    lambdadot: float = 0.01
+    dlam_max: float = 0.005
+    lambda_max: float = 4.0
+    stop_ratio: float = 0.5
+    onset_margin: float = 0.5
+    onset_level: float = 1e-3
+    tip_level: float = 0.5
+    profile_length: float = 20.0
+
+    def __post_init__(self):
+        o = "PrenotchedLoading"
+        _set(self, "lambdadot", check_real(o, "lambdadot", self.lambdadot, 0.0, 10.0,
+                                           lo_open=True))
+        _set(self, "dlam_max", check_real(o, "dlam_max", self.dlam_max, 0.0, 0.1, lo_open=True))
+        _set(self, "lambda_max", check_real(o, "lambda_max", self.lambda_max, 1.0, 20.0,
+                                            lo_open=True))
+        _set(self, "stop_ratio", check_real(o, "stop_ratio", self.stop_ratio, 0.0, 1.0,
+                                            lo_open=True, hi_open=True))
+        _set(self, "onset_margin", check_real(o, "onset_margin", self.onset_margin, 0.0))
+        _set(self, "onset_level", check_real(o, "onset_level", self.onset_level, 0.0, 1.0,
+                                             lo_open=True, hi_open=True))
+        _set(self, "tip_level", check_real(o, "tip_level", self.tip_level, 0.0, 1.0,
+                                           lo_open=True, hi_open=True))
+        _set(self, "profile_length", check_real(o, "profile_length", self.profile_length, 0.0,
+                                                lo_open=True))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -636,6 +697,26 @@ class CuttingRun(_Params):
             raise ParameterError("MembraneGeometry.band_width must hold the half damage band")
 
 
+@dataclass(frozen=True)
+class PrenotchedRun(_Params):
+    """A pre-notched stretching run on the half pure-shear membrane."""
+
+    material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=0.1))
+    geometry: MembraneGeometry = field(default_factory=MembraneGeometry)
+    discretisation: Discretisation = field(default_factory=Discretisation)
+    solver: Solver = field(default_factory=lambda: Solver(dt0=1e-3, dt_max=10.0))
+    loading: PrenotchedLoading = field(default_factory=PrenotchedLoading)
+    kind: str = "prenotched"
+
+    def __post_init__(self):
+        _check_nested(self, {"material": Material, "geometry": MembraneGeometry,
+                             "discretisation": Discretisation, "solver": Solver,
+                             "loading": PrenotchedLoading})
+        check_choice("PrenotchedRun", "kind", self.kind, {"prenotched"})
+        if not self.material.damage:
+            raise ParameterError("PrenotchedRun needs damage: Material.chi must be finite")
+
+
 def _check_nested(obj, types: dict):
     for name, cls in types.items():
         v = getattr(obj, name)
@@ -650,10 +731,15 @@ _SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): Bar
                    ("CuttingRun", "material"): Material,
                    ("CuttingRun", "geometry"): MembraneGeometry,
                    ("CuttingRun", "discretisation"): Discretisation,
-                   ("CuttingRun", "solver"): Solver, ("CuttingRun", "loading"): CuttingLoading}
+                   ("CuttingRun", "solver"): Solver, ("CuttingRun", "loading"): CuttingLoading,
+                   ("PrenotchedRun", "material"): Material,
+                   ("PrenotchedRun", "geometry"): MembraneGeometry,
+                   ("PrenotchedRun", "discretisation"): Discretisation,
+                   ("PrenotchedRun", "solver"): Solver,
+                   ("PrenotchedRun", "loading"): PrenotchedLoading}
 
 #: run configurations by their ``kind``
-RUNS: dict = {"bar": BarRun, "cutting": CuttingRun}
+RUNS: dict = {"bar": BarRun, "cutting": CuttingRun, "prenotched": PrenotchedRun}
 
 
 def run_from_dict(data: Mapping[str, Any]):

@@ -250,3 +250,51 @@ def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
             fig.colorbar(c, ax=ax, shrink=0.6)
             ax.set_title(f"{FIELD_LABELS.get(name, name)}\n{label}", fontsize=7)
     _done(fig, path)
+
+
+def prenotched_curves(curves: dict, rows, tau, path):
+    """Figs. 17 / 18a: nominal stress vs stretch per rate; onset (star) and peak (circle)."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for (rate, (l, P)), row in zip(sorted(curves.items()), sorted(rows, key=lambda r: r["lambdadot"])):
+        line, = ax.plot(l, P, label=f"$\\dot\\lambda$ = {rate:g}")
+        if row["onset_stretch"] is not None:
+            ax.plot(row["onset_stretch"], row["onset_stress"], "*", color=line.get_color(), ms=9)
+        ax.plot(row["peak_stretch"], row["peak_stress"], "o", color=line.get_color(), mfc="none")
+    ax.set_xlabel("stretch $\\lambda$"), ax.set_ylabel("nominal stress $\\bar P$")
+    ax.set_title(f"pre-notched, $\\tau$ = {tau:g} (* onset, o peak)")
+    ax.legend(fontsize=8)
+    _done(fig, path)
+
+
+def prenotched_powers(rows, regimes, path):
+    """Fig. 18b: elastic power, viscous and fracture dissipation rates normalised by the
+    external power, at onset (filled) and at the peak (open), vs the stretch rate."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    rows = sorted(rows, key=lambda r: r["lambdadot"])
+    x = [r["lambdadot"] for r in rows]
+    for key, st, lab in (("P_ela_rel", "-", "$P_{ela}$"), ("P_v_rel", ":", "$P_v$"),
+                         ("P_f_rel", "--", "$P_f$")):
+        ax.semilogx(x, [r[f"onset_{key}"] for r in rows], "k" + st, marker="o", label=lab + " onset")
+        ax.semilogx(x, [r[f"peak_{key}"] for r in rows], "C3" + st, marker="o", mfc="none",
+                    label=lab + " peak")
+    if regimes:
+        lo, hi = regimes
+        ax.axvspan(min(x) / 1.5, lo, color="C1", alpha=0.12)
+        ax.axvspan(lo, hi, color="C0", alpha=0.12)
+        ax.axvspan(hi, max(x) * 1.5, color="C2", alpha=0.12)
+    ax.set_xlabel("$\\dot\\lambda$"), ax.set_ylabel("power / $P_{ext}$")
+    ax.legend(fontsize=7, ncol=2), ax.set_title("Fig. 18b: powers (regimes shaded)")
+    _done(fig, path)
+
+
+def prenotched_profiles(profiles: dict, path):
+    """Fig. 19: P, P_eq, P_neq (e1 x e1) along the symmetry edge ahead of the tip at the peak."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (rate, pr), c in zip(sorted(profiles.items()), ("C0", "C1", "C2", "C3")):
+        ax.plot(pr["s"], pr["P"], c + "-", label=f"P, $\\dot\\lambda$ = {rate:g}")
+        ax.plot(pr["s"], pr["P_eq"], c + "--")
+        ax.plot(pr["s"], pr["P_neq"], c + ":")
+    ax.set_xlabel("distance ahead of the tip"), ax.set_ylabel("stress (e1 e1)")
+    ax.set_title("Fig. 19: P (solid), $P_{eq}$ (dashed), $P_{neq}$ (dotted)")
+    ax.legend(fontsize=8)
+    _done(fig, path)

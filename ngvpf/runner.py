@@ -38,6 +38,9 @@ def case_for(config, mesh=None):
     if config.kind == "cutting":
         from .problems.membrane import CuttingCase
         return CuttingCase(config, mesh=mesh)
+    if config.kind == "prenotched":
+        from .problems.membrane import PrenotchedCase
+        return PrenotchedCase(config, mesh=mesh)
     raise ParameterError(f"no case for run kind {config.kind!r}")
 
 
@@ -105,6 +108,7 @@ class Run:
                         "dt_prev": st.dt_prev, "phase_steps": st.phase_steps,
                         "ledger": st.ledger.state(), "history": st.history},
             "problem": prob.state(),
+            "case": self.case.state() if hasattr(self.case, "state") else None,
             "fields": prob.model.field_arrays(),
             "mesh": prob.mesh,
             "wall_time": self.wall_before + time.perf_counter() - self.wall0,
@@ -135,6 +139,7 @@ class Run:
         self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
         self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
         self.stepper.t = getattr(self.case, "t_start", 0.0)
+        self.stepper.extra_measure = getattr(self.case, "measure_extra", None)
         if state is not None:
             st = self.stepper
             s = state["stepper"]
@@ -144,6 +149,8 @@ class Run:
                 setattr(st.ledger, k, v)
             st.history = list(s["history"])
             self.case.problem.set_state(state["problem"])
+            if state.get("case") is not None:
+                self.case.set_state(state["case"])
             self.case.problem.model.set_field_arrays(state["fields"])
             self.phase_index = state["phase_index"]
             self.phase_started = state["phase_started"]

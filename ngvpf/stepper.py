@@ -93,6 +93,7 @@ class Stepper:
         self.ledger = Ledger()
         self.R = 0.0
         self.history: list[dict] = []
+        self.extra_measure = None     # case-specific measurements (callable -> dict)
         self.phase_name = ""
         e = self.model.energies_now()
         self.ledger.start(e["E_stored"], e["E_frac"])
@@ -169,6 +170,8 @@ class Stepper:
         self.phase_steps += 1
         self.dt_prev = dt
         meas = p.measure()
+        if self.extra_measure is not None:
+            meas.update(self.extra_measure())
         p.accept()
         # next step size
         fac = s.dt_grow if (info.staggered <= s.easy_iterations and cuts == 0) else 1.0

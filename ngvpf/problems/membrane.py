@@ -140,7 +140,8 @@ class CuttingCase:
             Phase("prestretch", "relaxed", t_end=-1.0, load=lambda t: up * min(t + 2.0, 1.0),
                   dt_limit=lambda t: 1.0 / n1, dt_start=1.0 / n1, dt_max=1.0 / n1,
                   damage=False),
-            Phase("insert", "relaxed" if self.config.material.tau == 0 else "frozen",
+            Phase("insert", "relaxed" if self.config.material.tau == 0
+                  else ld.insert_viscous,
                   t_end=0.0, load=lambda t: up,
                   d_boundary=lambda t: min(max(t + 1.0, 0.0), 1.0),
                   dt_limit=lambda t: 1.0 / n2, dt_start=1.0 / n2, dt_max=1.0 / n2,
@@ -226,3 +227,131 @@ class CuttingCase:
 
     def write_outputs(self, stepper, out):
         pass
+
+
+# ---------------------------------------------------------------------------------------------
+# pre-notched stretching (Section 5.3)
+# ---------------------------------------------------------------------------------------------
+class PrenotchedCase:
+    """The pre-notched half specimen (``d = 1`` on the crack segment from the start, ``Cv = I``)
+    stretched at ``lambda = 1 + lambdadot t`` until the nominal stress has fallen to
+    ``stop_ratio`` of its peak.
+
+    Damage onset: the first step with ``d > onset_level`` at a vertex more than
+    ``onset_margin`` above the pre-crack tip (the prescribed crack grows an AT1 halo of width
+    1/2 by itself, whatever the load).  The state at the peak of the stress is kept for the
+    stress profiles ahead of the tip (Fig. 19).
+    """
+
+    t_start = 0.0
+
+    def __init__(self, config, mesh=None):
+        self.config = config
+        ld, g = config.loading, config.geometry
+        self.problem = p = MembraneProblem(config.material, g, config.discretisation,
+                                           config.solver, mesh=mesh)
+        p.tip_level = ld.tip_level
+        m = p.model
+        p.set_d_boundary(1.0)
+        m.d_n.vec.data = m.d.vec
+        m.d_prev.data = m.d.vec
+        xy = np.array([v.point for v in p.mesh.vertices])
+        self.ahead = np.flatnonzero(xy[:, 1] > g.crack_length + ld.onset_margin)
+        self.peak = None          # (stress, row, field arrays) at the largest stress so far
+
+    def phases(self):
+        from ..stepper import Phase
+        ld, W = self.config.loading, self.config.geometry.half_width
+
+        def past_peak(row, st):
+            peak = max(h["stress"] for h in st.history)
+            return row["d_ahead"] > ld.onset_level and row["stress"] <= ld.stop_ratio * peak
+
+        return [Phase("stretch", "evolve", t_end=(ld.lambda_max - 1.0) / ld.lambdadot,
+                      load=lambda t: W * ld.lambdadot * t, d_boundary=lambda t: 1.0,
+                      dt_limit=lambda t: ld.dlam_max / ld.lambdadot, stop=past_peak)]
+
+    def begin_phase(self, index, stepper):
+        e = self.problem.model.energies_now()
+        stepper.ledger.start(e["E_stored"], e["E_frac"])
+
+    def measure_extra(self) -> dict:
+        d = self.problem.model.d.vec.FV().NumPy()
+        return {"d_ahead": float(np.max(d[self.ahead])) if self.ahead.size else 0.0}
+
+    def state(self):
+        return {"peak": self.peak}
+
+    def set_state(self, state):
+        self.peak = state["peak"]
+
+    def on_step(self, row, stepper, out):
+        if self.peak is None or row["stress"] > self.peak[0]:
+            m = self.problem.model
+            self.peak = (row["stress"], dict(row),
+                         {"u": m.u_n.vec.FV().NumPy().copy(), "d": m.d_n.vec.FV().NumPy().copy(),
+                          "cv": m.cv.gf_n.vec.FV().NumPy().copy()})
+
+    # -- results -----------------------------------------------------------------------------
+    def _powers(self, h, i):
+        """Powers at history row ``i``, normalised by the external power ``R dubar/dt``."""
+        r = h[i]
+        ld, W = self.config.loading, self.config.geometry.half_width
+        p_ext = r["reaction"] * W * ld.lambdadot
+        j = max(i - 1, 0)
+        p_ela = (r["E_stored"] - h[j]["E_stored"]) / (r["t"] - h[j]["t"]) if i > 0 else 0.0
+        return {"P_ext": p_ext, "P_ela": p_ela, "P_v": r["P_v"], "P_f": r["P_f"],
+                "P_ela_rel": p_ela / p_ext if p_ext else math.nan,
+                "P_v_rel": r["P_v"] / p_ext if p_ext else math.nan,
+                "P_f_rel": r["P_f"] / p_ext if p_ext else math.nan}
+
+    def summarize(self, stepper) -> dict:
+        cfg, h = self.config, stepper.history
+        ld = cfg.loading
+        out = {"lambdadot": ld.lambdadot, "beta": cfg.material.beta, "chi": cfg.material.chi,
+               "tau": cfg.material.tau, "band_h": cfg.geometry.band_h}
+        led = stepper.ledger
+        out["energy_balance_error"] = abs(led.residual) / max(abs(led.W_ext), 1e-300)
+        io = next((i for i, r in enumerate(h) if r["d_ahead"] > ld.onset_level), None)
+        if io is not None:
+            out["onset_stretch"] = h[io]["stretch"]
+            out["onset_stress"] = h[io]["stress"]
+            out["onset_time"] = h[io]["t"]
+            out["powers_at_onset"] = self._powers(h, io)
+        else:
+            out["onset_stretch"] = out["onset_stress"] = None
+        ip = int(np.argmax([r["stress"] for r in h]))
+        out["peak_stress"] = h[ip]["stress"]
+        out["peak_stretch"] = h[ip]["stretch"]
+        out["powers_at_peak"] = self._powers(h, ip)
+        out["past_peak"] = bool(h[-1]["stress"] <= ld.stop_ratio * out["peak_stress"])
+        out["a_final"] = h[-1]["a"]
+        return out
+
+    def peak_profiles(self, n=201):
+        """``P, P_eq, P_neq`` (e1 x e1) on the symmetry edge ahead of the tip, at the peak."""
+        from .. import fields
+        if self.peak is None:
+            return None
+        m, p = self.problem.model, self.problem
+        st = self.peak[2]
+        m.u.vec.FV().NumPy()[:] = st["u"]
+        m.d.vec.FV().NumPy()[:] = st["d"]
+        m.cv.gf.vec.FV().NumPy()[:] = st["cv"]
+        a = measure.tip_position(p.edge_y, st["d"][p.edge_vertices], p.tip_level)
+        f = fields.field_functions(m, m.u.vec, 0.0)
+        W, H = self.config.geometry.half_width, self.config.geometry.height
+        ys = np.linspace(a, min(a + self.config.loading.profile_length, H), n)
+        x = W - 1e-9 * W
+        vals = {k: np.array([f[k](p.mesh(x, y)) for y in ys]) for k in ("P", "P_eq", "P_neq")}
+        return {"y": ys, "s": ys - a, **vals, "a": a, "stretch": self.peak[1]["stretch"]}
+
+    def write_outputs(self, stepper, out):
+        from .. import results
+        h = stepper.history
+        results.write_columns(out / "stress_stretch.csv", stretch=[r["stretch"] for r in h],
+                              stress=[r["stress"] for r in h], a=[r["a"] for r in h])
+        prof = self.peak_profiles()
+        if prof is not None:
+            results.write_columns(out / "peak_profiles.csv", y=prof["y"], s=prof["s"],
+                                  P=prof["P"], P_eq=prof["P_eq"], P_neq=prof["P_neq"])

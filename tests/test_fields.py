@@ -1,0 +1,28 @@
+"""Field output: fields that read Cv are projected with Cv's own quadrature rule."""
+import numpy as np
+import ngsolve as ngs
+import pytest
+
+from ngvpf import energies, fields
+from ngvpf.kinematics import MembraneKinematics
+from ngvpf.model import PhaseFieldModel
+from ngvpf.params import Discretisation, Material, Solver
+
+
+def test_projection_of_a_quadrature_point_field(square_mesh):
+    m = PhaseFieldModel(square_mesh, MembraneKinematics, Material(beta=5.0, chi=15.0, tau=1.0),
+                        Discretisation(order_u=2), Solver(), u_dirichlet={})
+    m.u.Set((0.3 * ngs.x * ngs.y, -0.2 * ngs.x))
+    cvcf = ngs.CoefficientFunction((1 + 0.2 * ngs.x, 0.05 * ngs.y, 1 / (1 + 0.2 * ngs.x)))
+    m.cv.gf.Interpolate(cvcf)
+    C = m.kin.right_cauchy_green(m.kin.deformation(m.u))
+    cf = energies.psi_neq(C, m.cv.tensor(), 5.0)
+    exact = energies.psi_neq(C, m.kin.viscous_tensor(cvcf), 5.0)
+    g = fields.project(m, cf)             # order 1 (IRS order 2 - 1)
+    err = ngs.Integrate((g - exact) ** 2, square_mesh) ** 0.5
+    ref = ngs.Integrate(exact ** 2, square_mesh) ** 0.5
+    assert err < 0.02 * ref
+    # the projection preserves the integral computed with Cv's own rule
+    assert ngs.Integrate(g, square_mesh) == pytest.approx(m.integrate(cf), rel=1e-10)
+    # evaluating the raw quadrature-point field elsewhere is meaningless (NaN here)
+    assert not np.isfinite(cf(square_mesh(0.3, 0.4)))
