@@ -46,4 +46,5 @@ def test_quick_prenotched_regression(tmp_path):
     assert row["P_neq"] == pytest.approx(5.0 * row["P_eq"], rel=0.2)
 
 
-GOLD = {"onset_stretch": None, "peak_stress": None, "peak_stretch": None}
+GOLD = {"onset_stretch": 1.3229680868994, "peak_stress": 6.1781999230237,
+        "peak_stretch": 1.5114352577134}
