@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import resource
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,11 @@ import ngsolve as ngs
 from . import results
 from .params import ParameterError, run_from_dict
 from .stepper import StepFailure, Stepper
+
+
+#: summary keys that depend on the machine and its load, not on the computation; runs are
+#: compared without them (reproducibility, resume)
+MACHINE_KEYS = ("wall_time_s", "performance")
 
 
 class OutputDirError(ValueError):
@@ -197,7 +203,8 @@ class Run:
                "wall_time_s": self.wall_before + time.perf_counter() - self.wall0,
                "dofs": self.case.problem.model.dofs(),
                "staggered_per_step": float(np.mean([r["staggered"] for r in h])) if h else 0.0,
-               "newton_per_step": float(np.mean([r["newton"] for r in h])) if h else 0.0}
+               "newton_per_step": float(np.mean([r["newton"] for r in h])) if h else 0.0,
+               "performance": performance(h)}
         try:
             out.update(self.case.summarize(st))
         except Exception as err:  # a failed run may not have what the summary needs
@@ -209,6 +216,23 @@ class Run:
     def _write_summary(self, summary: dict):
         if self.out is not None:
             results.write_json(self.out / "summary.json", summary)
+
+
+def performance(history) -> dict:
+    """Machine-dependent figures of a run: wall time per step split into assembly,
+    factorisation and solves, Cv update and damage step (summed over the history, so over the
+    interrupted and resumed parts alike), per phase and in total, and the peak resident memory
+    of this process (of the resumed process after a resume)."""
+    keys = ("t_assembly", "t_factorisation", "t_cv_update", "t_damage", "t_wall")
+    phases = {}
+    for r in history:
+        p = phases.setdefault(r["phase"], {"steps": 0, **{k: 0.0 for k in keys}})
+        p["steps"] += 1
+        for k in keys:
+            p[k] += float(r.get(k, 0.0))
+    total = {"steps": len(history), **{k: sum(p[k] for p in phases.values()) for k in keys}}
+    return {"phases": phases, "total": total,
+            "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
 def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200,

@@ -256,8 +256,10 @@ class ProjectedNewton:
         self.r = gfx.vec.CreateVector()
         self.p = gfx.vec.CreateVector()
         self.trial = gfx.vec.CreateVector()
+        self._Ks = gfx.vec.CreateVector()
         self._inv = None
         self._inv_key = None
+        self.max_qp = 50
 
     def _inverse(self, mask: np.ndarray):
         """Factorisation of the Hessian on the free dofs ``mask``; the symbolic analysis is
@@ -277,51 +279,90 @@ class ProjectedNewton:
         d = a[sl]
         d[fd] = np.clip(d[fd], lower[fd], upper[fd])
 
+    def _diagonal(self) -> np.ndarray:
+        vals, cols, indptr = (np.asarray(a) for a in self.form.mat.CSR())
+        indptr = indptr.astype(np.int64)
+        rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        diag = np.zeros(len(indptr) - 1)
+        on = rows == cols
+        diag[rows[on]] = vals[on]
+        return diag
+
+    def _qp_step(self, d, rd, lower, upper, step, Ks):
+        """Newton step as the solution of the box-constrained quadratic model
+        ``min r.s + 1/2 s.K s`` with ``lower <= d + s_d <= upper`` (primal-dual active set on the
+        d-dofs; each inner iteration is a factorisation with the current free set, no
+        assembly).  Returns the final active sets and the factorisation."""
+        sl = slice(self.offset, self.offset + self.n_d)
+        fd = self.free[sl]
+        c = np.maximum(self._diagonal()[sl], 1e-300)
+        lo = fd & (d <= lower) & (rd > 0)
+        up = fd & (d >= upper) & (rd < 0)
+        r, sv = self.r, step
+        for inner in range(self.max_qp):
+            mask = self.free.copy()
+            mask[sl] &= ~(lo | up)
+            sa = sv.FV().NumPy()
+            sa[:] = 0.0
+            sd = sa[sl]
+            sd[lo] = (lower - d)[lo]
+            sd[up] = (upper - d)[up]
+            t0 = time.perf_counter()
+            inv = self._inverse(mask)
+            if lo.any() or up.any():
+                Ks.data = self.form.mat * sv
+                Ks.data += r
+            else:
+                Ks.data = r
+            sv.data -= inv * Ks
+            Ks.data = self.form.mat * sv
+            Ks.data += r                       # gradient of the model at s
+            self.timers.factorisation += time.perf_counter() - t0
+            g = Ks.FV().NumPy()[sl]
+            sd = sv.FV().NumPy()[sl]
+            z = d + sd - g / c
+            lo_new = fd & (z < lower)
+            up_new = fd & (z > upper) & ~lo_new
+            if np.array_equal(lo_new, lo) and np.array_equal(up_new, up):
+                return lo, up, inv
+            lo, up = lo_new, up_new
+        raise SolverError("coupled Newton: active set of the step did not settle",
+                          f"{self.max_qp} inner iterations")
+
     def solve(self, lower: np.ndarray, upper: np.ndarray) -> CoupledInfo:
-        form, x, r, p, trial = self.form, self.gfx.vec, self.r, self.p, self.trial
+        form, x, r, trial = self.form, self.gfx.vec, self.r, self.trial
+        sv, Ks = self.p, self._Ks
         sl = slice(self.offset, self.offset + self.n_d)
         fd = self.free[sl]
         self._project(x, lower, upper)
         energy = form.Energy(x)
         if not math.isfinite(energy):
             raise SolverError("non-finite energy", "at the coupled Newton start point")
-        prev_active = None
         dec = math.inf
         for it in range(1, self.maxit + 1):
             t0 = time.perf_counter()
             form.AssembleLinearization(x)
             form.Apply(x, r)
             self.timers.assembly += time.perf_counter() - t0
-            xa, ra = x.FV().NumPy(), r.FV().NumPy()
-            d, rd = xa[sl], ra[sl]
-            active = fd & (((d <= lower) & (rd > 0)) | ((d >= upper) & (rd < 0)))
-            mask = self.free.copy()
-            mask[sl] &= ~active
-            t0 = time.perf_counter()
-            inv = self._inverse(mask)
-            p.data = inv * r
-            dec = ngs.InnerProduct(p, r)
-            self.timers.factorisation += time.perf_counter() - t0
+            xa = x.FV().NumPy()
+            d, rd = xa[sl].copy(), r.FV().NumPy()[sl].copy()
+            lo, up, inv = self._qp_step(d, rd, lower, upper, sv, Ks)
+            dec = -ngs.InnerProduct(sv, r)        # predicted first-order decrease
             if not math.isfinite(dec):
                 raise SolverError("non-finite coupled Newton step", f"iteration {it}")
-            if dec < 0:
-                raise SolverError("indefinite coupled Hessian", f"iteration {it}, p.r = {dec:.3e}")
-            settled = prev_active is not None and np.array_equal(active, prev_active)
-            if dec <= self.tol * max(abs(energy), 1.0) and (settled or not active.any()):
-                return CoupledInfo(it, dec, int(active.sum()))
-            prev_active = active
+            if dec < -1e-14 * max(abs(energy), 1.0):
+                raise SolverError("indefinite coupled Hessian", f"iteration {it}, r.s = {-dec:.3e}")
+            if abs(dec) <= self.tol * max(abs(energy), 1.0):
+                return CoupledInfo(it, abs(dec), int((lo | up).sum()))
             step = 1.0
             t0 = time.perf_counter()
             # in the quadratic regime the full step is taken without the energy comparison
-            # (if it needs no projection and is admissible)
             quadratic = dec <= 1e-8 * max(abs(energy), 1.0)
             for _ in range(self.max_halvings):
-                trial.data = x - step * p
-                ta = trial.FV().NumPy()[sl]
-                inside = bool(np.all((ta[fd] >= lower[fd]) & (ta[fd] <= upper[fd])))
+                trial.data = x + step * sv
                 self._project(trial, lower, upper)
                 if self.admissible is None or self.admissible(trial):
-                    if quadratic and step == 1.0 and inside:
+                    if quadratic and step == 1.0:
                         e_new = energy - 0.5 * dec
                         break
                     e_new = form.Energy(trial)
@@ -334,20 +375,20 @@ class ProjectedNewton:
                                   f"iteration {it}, decrement {dec:.3e}")
             x.data = trial
             energy = e_new
-            # converged already?  With the gradient at the new point, the active set there and
-            # the factorisation just used (valid if the active set is the same), the decrement
+            # converged already?  With the gradient at the new point and the factorisation of
+            # the step's free set (valid if the bounds active there are the same), the decrement
             # is a sharp estimate near the solution and saves the assembly of a final check.
             form.Apply(x, r)
             self.timers.assembly += time.perf_counter() - t0
             xa, ra = x.FV().NumPy(), r.FV().NumPy()
-            d, rd = xa[sl], ra[sl]
-            act_new = fd & (((d <= lower) & (rd > 0)) | ((d >= upper) & (rd < 0)))
-            if np.array_equal(act_new, active):
+            dn, rdn = xa[sl], ra[sl]
+            act_new = fd & (((dn <= lower) & (rdn > 0)) | ((dn >= upper) & (rdn < 0)))
+            if np.array_equal(act_new, lo | up):
                 t0 = time.perf_counter()
-                p.data = inv * r
-                dec_est = ngs.InnerProduct(p, r)
+                Ks.data = inv * r
+                dec_est = ngs.InnerProduct(Ks, r)
                 self.timers.factorisation += time.perf_counter() - t0
                 if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
-                    return CoupledInfo(it, dec_est, int(active.sum()))
+                    return CoupledInfo(it, dec_est, int(act_new.sum()))
         raise SolverError("coupled Newton did not converge",
-                          f"{self.maxit} iterations, squared decrement {dec:.3e}")
+                          f"{self.maxit} iterations, decrement {dec:.3e}")

@@ -36,7 +36,7 @@ def study_parser(name: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-def _same_config(path: Path, config) -> bool:
+def same_config(path: Path, config) -> bool:
     f = path / "config.json"
     return f.exists() and results.read_json(f) == json.loads(
         json.dumps(results._jsonable(config.to_dict())))
@@ -59,12 +59,12 @@ def run_cases(cases: dict, out: Path, args) -> dict:
     for name, cfg in cases.items():
         d = out / name
         done = d / "summary.json"
-        if (not args.overwrite and done.exists() and _same_config(d, cfg)
+        if (not args.overwrite and done.exists() and same_config(d, cfg)
                 and results.read_json(done).get("status") == "ok"):
             print(f"[{name}] already done, reusing {done}")
             summaries[name] = results.read_json(done)
             continue
-        resume = bool(args.resume and (d / "checkpoint.pkl").exists() and _same_config(d, cfg))
+        resume = bool(args.resume and (d / "checkpoint.pkl").exists() and same_config(d, cfg))
         print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
         log = None if args.quiet else progress_printer(name)
         res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,

@@ -51,6 +51,9 @@ def test_cutting_input_checks():
         MembraneGeometry(band_h=0.6)
     with pytest.warns(UserWarning, match=r"band_h = 0.4 is coarser than l_f/4"):
         MembraneGeometry(band_h=0.4)
+    # the refined band must hold the half damage band (the AT1 profile reaches 1/2 l_f)
+    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_width = 0.3 is out of range"):
+        MembraneGeometry(band_width=0.3)
 
 
 def crack_time(history, level):

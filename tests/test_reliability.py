@@ -12,7 +12,7 @@ import pytest
 
 from ngvpf import results
 from ngvpf.params import BarGeometry, BarLoading, BarRun, Material, Solver
-from ngvpf.runner import OutputDirError, run
+from ngvpf.runner import MACHINE_KEYS, OutputDirError, run
 from ngvpf.stepper import StepFailure
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,10 +37,18 @@ def numeric_columns(rows):
 
 
 def assert_rows_close(a, b, rel=1e-10):
+    """Every physical column to ``rel`` relative, except the balance residual
+    W_ext - E_stored - D: it is a difference of terms that each match to ``rel`` and sits
+    4-6 decades below them, so its own relative round-off is amplified by that cancellation
+    (a resumed cutting run differed by 1e-9 relative, 2e-13 absolute, on a W_ext of 30).
+    It is compared to ``rel`` times the run's largest external work instead, which is the
+    accuracy its terms carry."""
     assert len(a) == len(b)
+    w_scale = max(abs(float(r.get("W_ext", 0.0))) for r in b) or 1.0
     for ra, rb in zip(numeric_columns(a), numeric_columns(b)):
         for k in ra:
-            assert ra[k] == pytest.approx(rb[k], rel=rel, abs=1e-300), k
+            tol = rel * w_scale if k == "balance" else 1e-300
+            assert ra[k] == pytest.approx(rb[k], rel=rel, abs=tol), k
 
 
 def test_solver_failure_ends_with_failed_summary_and_checkpoint(tmp_path):
@@ -67,7 +75,7 @@ def test_two_identical_runs_give_identical_summaries(tmp_path):
     a = run(relax_cfg(), tmp_path / "a").summary
     b = run(relax_cfg(), tmp_path / "b").summary
     for k in a:
-        if k in ("wall_time_s",):
+        if k in MACHINE_KEYS:
             continue
         assert a[k] == b[k], k
 
@@ -144,7 +152,15 @@ def test_sigkill_during_propagation_then_resume(tmp_path):
     assert_rows_close(results.read_csv(hist), results.read_csv(tmp_path / "ref" / "history.csv"))
     a = results.read_json(out / "summary.json")
     b = results.read_json(tmp_path / "ref" / "summary.json")
+    ref_rows = results.read_csv(tmp_path / "ref" / "history.csv")
+    w_scale = max(abs(r["W_ext"]) for r in ref_rows)
     for k, v in b.items():
-        if k == "wall_time_s" or not isinstance(v, float):
+        if k in MACHINE_KEYS or not isinstance(v, float):
             continue
-        assert a[k] == pytest.approx(v, rel=1e-10), k
+        if k == "energy_balance_residual":       # cancellation: see assert_rows_close
+            assert a[k] == pytest.approx(v, abs=1e-10 * w_scale), k
+        elif k == "energy_balance_error":        # the residual over the released energy
+            released = abs(b["energy_balance_residual"]) / v if v else math.inf
+            assert a[k] == pytest.approx(v, abs=1e-10 * w_scale / released), k
+        else:
+            assert a[k] == pytest.approx(v, rel=1e-10), k
