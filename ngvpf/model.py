@@ -401,10 +401,17 @@ class PhaseFieldModel:
                               f"{info.dd_last:.3e} > {s.stagger_tol:.1e}")
         return self._finish_step(info, lower)
 
+    def update_viscous(self):
+        """``Cv`` at the end of the step for the current ``u`` (the update expression is built
+        and compiled once per viscous mode)."""
+        mode = self._cv_mode
+        cf = None if mode == "frozen" else self._cached(
+            ("cv_update", mode), lambda: self._compile(self.cv.update_cf(self.strain()[1], mode)))
+        self.cv.update(None, mode, cf=cf)
+
     def _finish_step(self, info: StepInfo, lower) -> StepInfo:
         t0 = time.perf_counter()
-        _, C = self.strain()
-        self.cv.update(C, self._cv_mode)
+        self.update_viscous()
         self.timers.cv_update += time.perf_counter() - t0
         # change of d over the step, prescribed values excluded (they are the loading)
         dd = np.abs(self.d.vec.FV().NumPy() - lower)[self.free_d]

@@ -298,3 +298,17 @@ def prenotched_profiles(profiles: dict, path):
     ax.set_title("Fig. 19: P (solid), $P_{eq}$ (dashed), $P_{neq}$ (dotted)")
     ax.legend(fontsize=8)
     _done(fig, path)
+
+
+def scaling(rows, slopes: dict, path):
+    """Time per coupled Newton iteration (and its parts) against dofs, log-log (bench)."""
+    n = np.array([r["dofs"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for k, mk in (("iteration", "o-"), ("assembly", "s--"), ("factorisation", "^--"),
+                  ("cv_update", "v:")):
+        ax.loglog(n, [r[f"t_{k}_s"] for r in rows], mk, label=f"{k} (p = {slopes[k]:.2f})")
+    ax.loglog(n, rows[0]["t_iteration_s"] * (n / n[0]) ** 1.2, "k-", lw=0.6, label="dofs^1.2")
+    ax.set_xlabel("dofs (u + d)")
+    ax.set_ylabel("time [s]")
+    ax.legend(fontsize=8)
+    _done(fig, path)

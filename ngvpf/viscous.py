@@ -170,18 +170,26 @@ class ViscousStrain:
         hq[ok] = hh[ok]
         self.bdf2_fallback = int((~ok).sum())
 
-    def update(self, C: Sym3, mode: str):
+    def update_cf(self, C: Sym3, mode: str):
+        """The stored components of the updated ``Cv`` as one CoefficientFunction of ``C`` and
+        of the prepared base and step ratio (which it reads at evaluation time, so it can be
+        built and compiled once): ``relaxed``: ``C``; ``evolve``: ``unimod(B + h C)``."""
+        if mode == "relaxed":
+            return self.kin.stored_components(C)
+        if mode == "evolve":
+            return self.kin.stored_components(
+                energies.viscous_update(self.tensor_base(), C, self.h_q))
+        raise ValueError(f"no update expression for viscous mode {mode!r}")
+
+    def update(self, C: Sym3, mode: str, cf=None):
         """The viscous strain at the end of the step for the current strain ``C``:
         ``relaxed``: ``Cv = C``; ``frozen``: ``Cv = Cv_n``; otherwise
-        ``Cv = unimod(B + h C)`` with the prepared base and step ratio."""
+        ``Cv = unimod(B + h C)`` with the prepared base and step ratio.  ``cf``: the
+        (compiled) :meth:`update_cf` of the same ``C`` and mode, to skip building it."""
         if mode == "frozen":
             self.restore()
             return
-        if mode == "relaxed":
-            target = C
-        else:
-            target = energies.viscous_update(self.tensor_base(), C, self.h_q)
-        self.gf.Interpolate(self.kin.stored_components(target))
+        self.gf.Interpolate(self.update_cf(C, mode) if cf is None else cf)
 
     def set_to(self, C: Sym3):
         """``Cv = C`` (relaxed state, e.g. after a quasi-static pre-stretch), also as ``Cv_n``."""
