@@ -43,6 +43,12 @@ class Timers:
                 "t_cv_update": self.cv_update, "t_damage": self.damage}
 
 
+#: relative size (of the energy) below which a negative Newton decrement is round-off of an
+#: ill-conditioned Hessian (the residual stiffness k = 1e-6 of broken elements), not a
+#: direction of negative curvature: the iterate is then stationary to the attainable accuracy
+NOISE_FLOOR = 1e-10
+
+
 # ---------------------------------------------------------------------------------------------
 # Newton on the displacement energy
 # ---------------------------------------------------------------------------------------------
@@ -110,6 +116,10 @@ class EnergyNewton:
             if not math.isfinite(dec):
                 raise SolverError("non-finite Newton step", f"iteration {assembled}")
             if abs(dec) <= self.tol * max(abs(energy), 1.0):
+                return NewtonInfo(assembled, abs(dec), energy)
+            if -NOISE_FLOOR * max(abs(energy), 1.0) <= dec < 0:
+                # w.r of an ill-conditioned system (residual stiffness in broken elements) at
+                # its round-off level: a stationary point to the attainable accuracy
                 return NewtonInfo(assembled, abs(dec), energy)
             if assembled > self.maxit:
                 break
@@ -350,9 +360,10 @@ class ProjectedNewton:
             dec = -ngs.InnerProduct(sv, r)        # predicted first-order decrease
             if not math.isfinite(dec):
                 raise SolverError("non-finite coupled Newton step", f"iteration {it}")
-            if dec < -1e-14 * max(abs(energy), 1.0):
+            if dec < -NOISE_FLOOR * max(abs(energy), 1.0):
                 raise SolverError("indefinite coupled Hessian", f"iteration {it}, r.s = {-dec:.3e}")
-            if abs(dec) <= self.tol * max(abs(energy), 1.0):
+            if abs(dec) <= self.tol * max(abs(energy), 1.0) or dec < 0:
+                # (a negative decrement above the noise floor: round-off, see EnergyNewton)
                 return CoupledInfo(it, abs(dec), int((lo | up).sum()))
             step = 1.0
             t0 = time.perf_counter()

@@ -1,5 +1,6 @@
 """The membrane: pure-shear pre-stretch, tip measurement, and a reduced cutting run."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,3 +95,20 @@ def test_quick_cutting_regression():
     assert gam == pytest.approx(measure.tearing_energy_analytic(2.0, 20.0), rel=2e-2)
     # energy balance over the propagation: below 1 % of the energy released
     assert s["energy_balance_error"] < 0.01
+
+
+def test_summary_names_non_converged_numerics():
+    """A cutting summary says whether its numerics are the converged ones and, where the
+    elastic-case sequences measured it, how far its speed is from the converged one."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    from ngvpf.problems.membrane import cutting_numerics
+    assert cutting_numerics(cutting_config())["converged_settings"]
+    assert cutting_numerics(cutting_config(band_h=0.125))["converged_settings"]
+    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
+    assert not n["converged_settings"] and n["differs_in"] == ["dd_target = 0.2 > 0.1"]
+    assert n["speed_offset_measured"] == pytest.approx(0.010, abs=1e-3)
+    n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
+    assert not n["converged_settings"] and len(n["differs_in"]) == 2
+    assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]

@@ -105,6 +105,54 @@ class MembraneProblem(LoadedProblem):
 # ---------------------------------------------------------------------------------------------
 # relaxed-sample cutting (Section 5.2)
 # ---------------------------------------------------------------------------------------------
+#: The converged numerics of the cutting runs (``studies/cutting_convergence.py``, elastic case
+#: lambda_pre = 2, chi = 15): halving the band size or the damage change per step from these
+#: changes the steady speed by about 1 % (README, "Convergence").  Finer settings count as
+#: converged too.
+CONVERGED_CUTTING = {"band_h": 0.25, "time_scheme": "bdf2", "dd_target": 0.1}
+
+#: Steady speed of the elastic case at other settings, measured, relative to the converged
+#: settings (same run, h = 0.25, BDF2, dd 0.1: 4.339): key = (band_h, time_scheme, dd_target
+#: or "dt=<fixed step>").  ``None``: the crack does not run at all.
+MEASURED_SPEED_OFFSETS = {
+    (0.25, "bdf2", 0.2): 4.3830 / 4.3393 - 1.0,
+    (0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
+    (0.5, "bdf2", 0.1): None,
+}
+
+
+def cutting_numerics(config) -> dict:
+    """Whether a cutting configuration uses the converged numerics, in what it differs and,
+    where measured (elastic case), how far its steady speed is from the converged one."""
+    s, g = config.solver, config.geometry
+    fixed = s.dt_grow == 1.0 and s.dt0 == s.dt_max
+    step = f"dt={s.dt_max:g}" if fixed else s.dd_target
+    differs = []
+    if g.band_h > CONVERGED_CUTTING["band_h"]:
+        differs.append(f"band_h = {g.band_h:g} > {CONVERGED_CUTTING['band_h']:g}")
+    if s.time_scheme != CONVERGED_CUTTING["time_scheme"]:
+        differs.append(f"time_scheme = {s.time_scheme} (converged: bdf2)")
+    if fixed:
+        differs.append(f"fixed dt = {s.dt_max:g} instead of the damage-rate step control")
+    elif s.dd_target > CONVERGED_CUTTING["dd_target"]:
+        differs.append(f"dd_target = {s.dd_target:g} > {CONVERGED_CUTTING['dd_target']:g}")
+    out = {"converged_settings": not differs, "differs_in": differs,
+           "reference": dict(CONVERGED_CUTTING)}
+    if differs:
+        key = (g.band_h, s.time_scheme, step)
+        if key in MEASURED_SPEED_OFFSETS:
+            off = MEASURED_SPEED_OFFSETS[key]
+            out["speed_offset_measured"] = off
+            out["note"] = ("not the converged numerics; measured in the elastic case: "
+                           + ("the crack does not run" if off is None else
+                              f"steady speed {100 * off:+.1f} % from the converged one"))
+        else:
+            out["speed_offset_measured"] = None
+            out["note"] = ("not the converged numerics; the offset of these settings has not "
+                           "been measured: compare with studies/cutting_convergence.py")
+    return out
+
+
 class CuttingCase:
     """Pre-stretch (Cv = C, t in [-2, -1]), insertion of the cut (Cv frozen, d raised on the
     crack segment, t in [-1, 0]), propagation (all fields evolve, t >= 0) until the tip reaches
@@ -169,7 +217,7 @@ class CuttingCase:
                "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width),
                "a_final": rows[-1]["a"] if rows else g.crack_length,
                "t_final": rows[-1]["t"] if rows else 0.0,
-               "a_stop": self.a_stop}
+               "a_stop": self.a_stop, "numerics": cutting_numerics(cfg)}
         out["reached_a_stop"] = bool(out["a_final"] >= self.a_stop)
         led = stepper.ledger
         released = led.E0 - led.E
