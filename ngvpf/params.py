@@ -518,6 +518,7 @@ class MembraneGeometry(_Params):
         _set(self, "height", check_real(o, "height", self.height, 1.0, 1e4))
         _set(self, "crack_length", check_real(o, "crack_length", self.crack_length, 0.0,
                                               self.height, lo_open=True, hi_open=True))
+        # the band must hold the half damage band (the AT1 profile reaches l_f/2)
         _set(self, "band_width", check_real(o, "band_width", self.band_width, 0.5,
                                             self.half_width))
         _set(self, "band_h", check_real(o, "band_h", self.band_h, 0.0, 0.5, lo_open=True))
@@ -693,8 +694,6 @@ class CuttingRun(_Params):
                                        <= self.geometry.height):
             raise ParameterError(f"CuttingLoading.a_stop = {a_stop!r} is out of range; allowed "
                                  f"range ({self.geometry.crack_length}, {self.geometry.height}]")
-        if self.geometry.band_width < 0.5:
-            raise ParameterError("MembraneGeometry.band_width must hold the half damage band")
 
 
 @dataclass(frozen=True)
