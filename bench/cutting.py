@@ -1,16 +1,23 @@
-"""Benchmark of the cutting run: the default configuration and the paper's resolution.
+"""Benchmark of the cutting run: the default configuration beside the paper's resolution and
+the paper-faithful configuration (its Appendix), on the elastic and the viscous case.
 
-For each configuration it prints dofs, steps, staggered and Newton iterations per step, the
-wall time per step split into assembly, factorisation and solves, Cv update and damage step
-(propagation phase and whole run), the total wall time, the peak memory and the steady speed.
-Each configuration runs in its own process, so that its peak memory is its own.
+For each case (``--taus``, default 0 and 0.1: lambda_pre = 2, chi = 15, beta = 5) and each
+configuration it prints dofs, steps, staggered and Newton iterations per step, the wall time
+per step split into assembly, factorisation and solves, Cv update and damage step (propagation
+phase), the total wall time, the peak memory and the steady speed with its error against the
+converged reference (:data:`REFERENCE_SPEEDS`), then every configuration's cost and error
+relative to the first one.  Each run has its own process, so that its peak memory is its own.
 
-    OPENBLAS_NUM_THREADS=1 python bench/cutting.py [--tau T] [--configs default,paper_res]
-        [--a-stop A] [--quick] [--threads N] [--out DIR] [--cases DIR]
+    OPENBLAS_NUM_THREADS=1 python bench/cutting.py [--taus 0,0.1] [--configs default,paper]
+        [--a-stop A] [--t-max-paper T] [--quick] [--threads N] [--out DIR] [--cases DIR]
+
+The paper-faithful run at full size takes many hours; ``--t-max-paper T`` ends its propagation
+at time ``T`` and extrapolates its cost to the duration of the first configuration's
+propagation from the median step size and wall time per step (marked ``extrapolated``).
 
 ``--cases DIR`` reports finished runs found there (``DIR/<case>/summary.json`` with the same
 configuration) instead of running them again, e.g. the cases of the cutting studies; the
-figures are those measured when the run was made.  Results go to ``DIR/bench.json``.
+figures are those measured when the run was made.  Results go to ``DIR/bench_tau<T>.json``.
 A shared machine is noisy: repeat and quote medians.
 """
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
+import queue
 import sys
 from pathlib import Path
 
@@ -32,26 +40,52 @@ from ngvpf import results  # noqa: E402
 from ngvpf.runner import performance  # noqa: E402
 from ngvpf.study import same_config  # noqa: E402
 
+#: the paper's Appendix: tol_u = tol_d = 1e-3 on the rates |u^j - u^(j-1)|/dt and
+#: |d^j - d^(j-1)|/dt, i.e. 1e-3 dt on the changes; the step dt = 0.04 of MODEL.md section 8
+PAPER_DT = 0.04
+PAPER_FAITHFUL = {"band_h": 0.1, "dt": PAPER_DT, "scheme": "staggered", "time_scheme": "euler",
+                  "viscous_scheme": "rk5", "stagger_tol": 1e-3 * PAPER_DT,
+                  "cv_tol": 1e-3 * PAPER_DT,
+                  # not the paper's: back to dt after a cut; no per-step energy check
+                  "dt_grow": 2.0, "balance_tol": 1.0}
+
 #: name -> (description, changes of cutting_config)
 CONFIGS = {
     "default": ("default: P1, band h 0.25, coupled, BDF2, adaptive dt", {}),
     "paper_res": ("paper's resolution: P1, band h 0.1, coupled, BDF2, adaptive dt",
                   {"band_h": 0.1}),
+    "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
+              "tolerances 1e-3 on the rates, Cv by Lawson's RK5, backward Euler, fixed dt 0.04",
+              PAPER_FAITHFUL),
 }
 
 
-def config_for(name, tau, a_stop, quick=False):
+#: the converged reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady
+#: speed, where it comes from); None where no finer run exists yet
+REFERENCE_SPEEDS = {
+    0.0: (4.374, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [27, 69] "
+                 "(results/cutting_cases/lam2_beta5_tau0_h0.125); halving the step of the "
+                 "default changed the speed by +1.0 %, so this reference is itself ~1 % low"),
+    0.1: None,
+}
+#: crack advance the propagation phase is costed for
+A_RANGE = (10.0, 90.0)
+
+
+def config_for(name, tau, a_stop, quick=False, t_max=None):
     cfg = cutting_config(tau=tau, quick=quick, **CONFIGS[name][1])
     if a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=a_stop))
+    if t_max is not None:
+        cfg = cfg.replace(loading=cfg.loading.replace(t_max=t_max))
     return cfg
 
 
-def _child(cfg_dict, out, threads, queue):
+def _child(cfg_dict, out, threads, result_queue):
     from ngvpf.params import run_from_dict
     from ngvpf.runner import run
     res = run(run_from_dict(cfg_dict), out, overwrite=True, threads=threads)
-    queue.put(res.summary)
+    result_queue.put(res.summary)
 
 
 def measure(cfg, out, threads):
@@ -59,27 +93,61 @@ def measure(cfg, out, threads):
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(cfg.to_dict(), str(out), threads, q))
     p.start()
-    summary = q.get()
+    while True:                     # the child may die without a summary (e.g. killed)
+        try:
+            summary = q.get(timeout=5.0)
+            break
+        except queue.Empty:
+            if not p.is_alive():
+                raise RuntimeError(f"the run in {out} ended without a summary (exit code "
+                                   f"{p.exitcode}); see its output above")
     p.join()
     return summary
 
 
-def report(name, s, run_dir=None):
+def propagation_rows(run_dir):
+    return [r for r in results.read_csv(run_dir / "history.csv") if r["phase"] == "propagation"]
+
+
+def extrapolated_cost(rows, t_full):
+    """Propagation cost of a run stopped early, extrapolated to a propagation of duration
+    ``t_full``: the remaining time at the median step size and the median wall time per step
+    of the steps taken."""
+    dts = sorted(r["dt"] for r in rows)
+    walls = sorted(r["t_wall"] for r in rows)
+    med = lambda v: v[len(v) // 2]
+    t_done = rows[-1]["t"]
+    extra = max(t_full - t_done, 0.0) / med(dts)
+    return {"steps": len(rows) + extra,
+            "t_wall": sum(r["t_wall"] for r in rows) + extra * med(walls),
+            "median_step_wall_s": med(walls), "from_steps": len(rows),
+            "from_crack": (rows[0]["a"], rows[-1]["a"]), "t_full": t_full}
+
+
+def report(name, s, run_dir, t_full=None):
     perf = s.get("performance")
     if perf is None:       # a run made before the summary carried it: from its history
         perf = performance(results.read_csv(run_dir / "history.csv"))
         perf["peak_memory_mb"] = float("nan")
     prop = perf["phases"].get("propagation", perf["total"])
     n = max(prop["steps"], 1)
-    row = {"config": name, "dofs_u": s["dofs"]["u"], "dofs_d": s["dofs"]["d"],
+    row = {"config": name, "description": CONFIGS[name][0], "run_dir": str(run_dir),
+           "dofs_u": s["dofs"]["u"], "dofs_d": s["dofs"]["d"],
            "cv_points": s["dofs"]["cv_points"], "steps": s["steps"],
            "propagation_steps": prop["steps"],
            "staggered_per_step": s["staggered_per_step"], "newton_per_step": s["newton_per_step"],
            "propagation_wall_s": prop["t_wall"], "wall_time_s": s["wall_time_s"],
            "peak_memory_mb": perf["peak_memory_mb"], "steady_speed": s.get("steady_speed"),
            "tearing_energy": s.get("tearing_energy"), "a_final": s.get("a_final"),
+           "propagation_t": None, "extrapolated": None,
            **{f"{k}_per_step_ms": 1e3 * prop[k] / n for k in
               ("t_wall", "t_assembly", "t_factorisation", "t_cv_update", "t_damage")}}
+    rows = propagation_rows(run_dir)
+    if rows:
+        row["propagation_t"] = rows[-1]["t"]
+    a_end = A_RANGE[1]
+    if rows and rows[-1]["a"] < a_end - 1.0 and t_full is not None:
+        row["extrapolated"] = extrapolated_cost(rows, t_full)
     print(f"{name:10s} dofs u {row['dofs_u']:7d} d {row['dofs_d']:6d} | steps {row['steps']:5d} "
           f"(propagation {prop['steps']}) | staggered/step {row['staggered_per_step']:.2f} "
           f"newton/step {row['newton_per_step']:.2f}\n"
@@ -89,45 +157,80 @@ def report(name, s, run_dir=None):
           f" (+ rest)\n"
           f"{'':10s} propagation {prop['t_wall']:.0f} s, total {s['wall_time_s']:.0f} s, peak "
           f"memory {row['peak_memory_mb']:.0f} MB, steady speed {row['steady_speed']}")
+    x = row["extrapolated"]
+    if x is not None:
+        print(f"{'':10s} stopped at a = {x['from_crack'][1]:.2f}: extrapolated to the propagation "
+              f"of the default run (t = {x['t_full']:.2f}): {x['steps']:.0f} steps, "
+              f"{x['t_wall']:.0f} s (median {x['median_step_wall_s']:.1f} s per step over "
+              f"{x['from_steps']} steps)")
     return row
+
+
+def find_case(cases: Path, cfg):
+    for d in sorted(p for p in cases.iterdir() if p.is_dir()):
+        f = d / "summary.json"
+        if f.exists() and same_config(d, cfg) and results.read_json(f).get("status") == "ok":
+            return d
+    return None
+
+
+def compare(rows, ref):
+    """Cost and error of every configuration relative to the first one."""
+    base = rows[0]
+    cost = lambda r: r["extrapolated"]["t_wall"] if r["extrapolated"] else r["propagation_wall_s"]
+    for r in rows:
+        v = r["steady_speed"]
+        r["speed_error_vs_reference"] = (None if (ref is None or v is None) else v / ref[0] - 1)
+        r["propagation_cost_s"] = cost(r)
+        r["cost_ratio_to_first"] = cost(r) / cost(base)
+    for r in rows:
+        err = r["speed_error_vs_reference"]
+        print(f"{r['config']:10s} propagation {r['propagation_cost_s']:8.0f} s"
+              f"{' (extrapolated)' if r['extrapolated'] else ''}, x{r['cost_ratio_to_first']:.2f}"
+              f" of {base['config']}; steady speed {r['steady_speed']}, error vs reference "
+              f"{'n/a' if err is None else f'{100 * err:+.2f} %'}")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--tau", type=float, default=0.0)
-    ap.add_argument("--configs", default="default,paper_res")
+    ap.add_argument("--taus", default="0,0.1", help="comma-separated tau values (the cases)")
+    ap.add_argument("--configs", default="default,paper_res,paper")
     ap.add_argument("--a-stop", type=float, default=None)
+    ap.add_argument("--t-max-paper", type=float, default=None,
+                    help="end the paper-faithful propagation at this time and extrapolate")
     ap.add_argument("--quick", action="store_true", help="the reduced specimen (a smoke run)")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--out", type=Path, default=Path("results") / "bench_cutting")
     ap.add_argument("--cases", type=Path, default=None)
     a = ap.parse_args(argv)
-    rows = []
-    for name in a.configs.split(","):
+    names = a.configs.split(",")
+    for name in names:
         if name not in CONFIGS:
             ap.error(f"--configs: unknown configuration {name!r}; known: {', '.join(CONFIGS)}")
-        cfg = config_for(name, a.tau, a.a_stop, a.quick)
-        print(f"[{name}] {CONFIGS[name][0]}, tau = {a.tau:g}", flush=True)
-        found = None
-        if a.cases is not None:
-            for d in sorted(p for p in a.cases.iterdir() if p.is_dir()):
-                f = d / "summary.json"
-                if f.exists() and same_config(d, cfg) and results.read_json(f).get("status") == "ok":
-                    found = d
-                    break
-        if found is not None:
-            print(f"[{name}] reporting the finished run {found}")
-            s = results.read_json(found / "summary.json")
-        else:
-            s = measure(cfg, a.out / f"{name}_tau{a.tau:g}", a.threads)
-        rows.append(report(name, s, found))
-    a.out.mkdir(parents=True, exist_ok=True)
-    results.write_json(a.out / f"bench_tau{a.tau:g}.json", {"tau": a.tau, "runs": rows})
-    if len(rows) > 1:
-        base = rows[0]
-        for r in rows[1:]:
-            print(f"{r['config']} / {base['config']}: dofs x{r['dofs_u'] / base['dofs_u']:.2f}, "
-                  f"propagation wall x{r['propagation_wall_s'] / base['propagation_wall_s']:.2f}")
+    for tau in (float(t) for t in a.taus.split(",")):
+        rows = []
+        t_full = None
+        for name in names:
+            cfg = config_for(name, tau, a.a_stop, a.quick,
+                             a.t_max_paper if name == "paper" else None)
+            print(f"[{name}] {CONFIGS[name][0]}, tau = {tau:g}", flush=True)
+            found = find_case(a.cases, cfg) if a.cases is not None else None
+            if found is not None:
+                print(f"[{name}] reporting the finished run {found}")
+                s, run_dir = results.read_json(found / "summary.json"), found
+            else:
+                run_dir = a.out / f"{name}_tau{tau:g}"
+                s = measure(cfg, run_dir, a.threads)
+            rows.append(report(name, s, run_dir, t_full))
+            if t_full is None and rows[-1]["extrapolated"] is None:
+                t_full = rows[-1]["propagation_t"]      # the first full run sets the duration
+        ref = REFERENCE_SPEEDS.get(tau)
+        print(f"reference speed, tau = {tau:g}: "
+              + ("not measured" if ref is None else f"{ref[0]} ({ref[1]})"))
+        compare(rows, ref)
+        a.out.mkdir(parents=True, exist_ok=True)
+        results.write_json(a.out / f"bench_tau{tau:g}.json",
+                           {"tau": tau, "reference_speed": ref, "runs": rows})
 
 
 if __name__ == "__main__":

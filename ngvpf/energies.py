@@ -44,6 +44,20 @@ def viscous_update(Cv_n: Sym3, C: Sym3, h) -> Sym3:
     return M.scale(M.det() ** (-1.0 / 3.0))
 
 
+def viscous_rate(C: Sym3, Cv: Sym3, tau):
+    r"""The viscous flow rule (MODEL.md section 3),
+
+        Cv_dot = (1/tau) (C - 1/3 (C : Cv^-1) Cv),
+
+    the stationarity condition of ``psi_neq + phi_v`` in ``Cv_dot`` on unimodular tensors
+    (``det Cv`` stays 1).  Used by the explicit Runge-Kutta update
+    (:meth:`ngvpf.viscous.ViscousStrain.explicit_update`); the implicit one is
+    :func:`viscous_update`.  Its Jacobian in ``Cv`` has spectral radius at most
+    ``(C : Cv^-1)/tau`` (checked in the tests), which sets the explicit step limit.
+    """
+    return (C + Cv.scale(-C.inner_inv(Cv) / 3.0)).scale(1.0 / tau)
+
+
 def bdf2_viscous_base(Cv_n: Sym3, Cv_prev: Sym3, h, alpha, c_n, c_prev):
     r"""Base tensor and step ratio of a BDF2 viscous step.
 

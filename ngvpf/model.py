@@ -14,21 +14,40 @@ set step on the quadratic problem in ``d`` (also from ``Variation``), until ``d`
 than ``stagger_tol``; then ``Cv = unimod(Cv_n + h C)`` at the quadrature points.  Because
 ``Cv`` is the exact minimiser of the incremental viscous potential for the current ``C``, the
 alternation is an alternate minimisation of one functional and needs no inner u-Cv loop.
+
+``Solver.viscous_scheme = "rk5"`` selects the paper's scheme instead (the baseline of the
+benchmarks): u solved with ``Cv`` fixed, ``Cv`` integrated over the step by Lawson's explicit
+Runge-Kutta method (:meth:`ngvpf.viscous.ViscousStrain.explicit_update`), alternated until u
+settles (``cv_tol``), inside the u-d alternation.
 """
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import ngsolve as ngs
 
 from . import energies
 from .params import Discretisation, Material, Solver
-from .solvers import (DamageInfo, EnergyNewton, ProjectedNewton, SolverError, Timers, _csr,
-                      primal_dual_active_set)
+from .solvers import (DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton, SolverError,
+                      Timers, _csr, primal_dual_active_set)
 from .viscous import ViscousStrain, bdf2_weights, step_ratio
+
+
+def _compiler_on_path():
+    """``Compile(realcompile=True)`` calls ``ngscxx``, which pip installs beside the Python
+    executable: put that directory on ``PATH`` when the environment is not activated (e.g. a
+    run started as ``.venv/bin/python studies/cutting.py``)."""
+    if shutil.which("ngscxx") is None:
+        here = Path(sys.executable).parent
+        if (here / "ngscxx").exists():
+            os.environ["PATH"] = f"{here}{os.pathsep}{os.environ.get('PATH', '')}"
 
 
 @dataclass
@@ -115,6 +134,13 @@ class PhaseFieldModel:
         self.d_start = self.d.vec.CreateVector()
         self._upper = np.ones(self.D.ndof)
         self._pts = ngs.GridFunction(self.cv.scalar_space)
+        # the paper's explicit viscous update: C at the points at the start of the step
+        self._explicit_cv = solver.viscous_scheme == "rk5"
+        self._c_gf = ngs.GridFunction(self.cv.space)
+        self._c_start = None
+        self._dt = None
+        self.rk_substeps = 0          # most Runge-Kutta sub-steps of a point in the last update
+        self.cv_alternations = 0      # u-Cv alternations of the last explicit u solve
 
     # -- expressions -------------------------------------------------------------------------
     def strain(self, u=None):
@@ -134,7 +160,13 @@ class PhaseFieldModel:
     def _compile(self, cf):
         how = self.solver.compile
         if how == "real":
-            return cf.Compile(realcompile=True, wait=True)
+            _compiler_on_path()
+            try:
+                return cf.Compile(realcompile=True, wait=True)
+            except Exception as err:        # NgException: the C++ compiler failed
+                raise RuntimeError(
+                    f"Solver.compile = 'real' needs NGSolve's C++ compiler wrapper ngscxx and a "
+                    f"working g++ ({err}); install them or use compile = 'fast'") from err
         return cf.Compile() if how == "fast" else cf
 
     @property
@@ -314,12 +346,49 @@ class PhaseFieldModel:
             p.Set(v)
         dn = self.d_n.vec.FV().NumPy()
         self.d_star.vec.FV().NumPy()[:] = cn * dn + cp * self.d_prev.FV().NumPy()
+        self._dt = dt
+        if self._explicit_cv and self._cv_mode == "evolve":
+            # u is solved with Cv fixed (base = current Cv, h = 0) and Cv integrated after it
+            self.cv.prepare(0.0)
+            self._c_start = self._stored_C(self.u_n).copy()
+            return
         h = step_ratio(dt, self.mat.tau) if self._cv_mode == "evolve" else 0.0
         self.cv.prepare(h, (alpha, cn, cp) if bdf2 else None)
 
+    def _stored_C(self, u) -> np.ndarray:
+        """The stored components of ``C(u)`` at the quadrature points (layout of ``Cv``)."""
+        key = ("C_stored", "u_n" if u is self.u_n else "u")
+        cf = self._cached(key, lambda: self._compile(
+            self.kin.stored_components(self.strain(u)[1])))
+        self._c_gf.Interpolate(cf)
+        return self.cv._arrays(self._c_gf)
+
     # -- one staggered step ------------------------------------------------------------------
     def solve_u(self):
-        return self.newton.solve()
+        """Newton on u for the current d.  With the explicit viscous scheme (``rk5``) in the
+        evolving mode: u with Cv fixed, then the Runge-Kutta update of Cv, alternated until
+        ``max |u^j - u^(j-1)| < cv_tol`` (the inner iteration of the paper's Appendix)."""
+        if not (self._explicit_cv and self._cv_mode == "evolve"):
+            return self.newton.solve()
+        its, u_old = 0, self.u.vec.CreateVector()
+        for j in range(1, self.solver.cv_maxit + 1):
+            u_old.data = self.u.vec
+            info = self.newton.solve()
+            its += info.iterations
+            self.update_viscous()
+            self.cv.gf_base.vec.data = self.cv.gf.vec
+            change = float(np.max(np.abs(self.u.vec.FV().NumPy() - u_old.FV().NumPy()),
+                                  initial=0.0))
+            if change < self.solver.cv_tol:
+                self.cv_alternations = j
+                # the residual (reactions) at the final (u, Cv), not at the Cv u was solved with
+                t0 = time.perf_counter()
+                self.newton.form.Apply(self.u.vec, self.newton.r)
+                self.timers.assembly += time.perf_counter() - t0
+                return NewtonInfo(its, info.decrement, info.energy)
+        raise SolverError("u-Cv alternation did not converge",
+                          f"{self.solver.cv_maxit} alternations, last max|du| = {change:.3e} > "
+                          f"{self.solver.cv_tol:.1e}")
 
     def solve_d(self, lower: np.ndarray) -> DamageInfo:
         """Bound-constrained minimisation in ``d`` for the current ``u``.
@@ -405,14 +474,23 @@ class PhaseFieldModel:
         """``Cv`` at the end of the step for the current ``u`` (the update expression is built
         and compiled once per viscous mode)."""
         mode = self._cv_mode
+        if self._explicit_cv and mode == "evolve":
+            t0 = time.perf_counter()
+            self.rk_substeps = self.cv.explicit_update(self._c_start, self._stored_C(self.u),
+                                                       self._dt, self.mat.tau,
+                                                       self.solver.rk_safety)
+            self.timers.cv_update += time.perf_counter() - t0
+            return
         cf = None if mode == "frozen" else self._cached(
             ("cv_update", mode), lambda: self._compile(self.cv.update_cf(self.strain()[1], mode)))
         self.cv.update(None, mode, cf=cf)
 
     def _finish_step(self, info: StepInfo, lower) -> StepInfo:
-        t0 = time.perf_counter()
-        self.update_viscous()
-        self.timers.cv_update += time.perf_counter() - t0
+        if not (self._explicit_cv and self._cv_mode == "evolve"):
+            # (the explicit update has already followed the last u solve)
+            t0 = time.perf_counter()
+            self.update_viscous()
+            self.timers.cv_update += time.perf_counter() - t0
         # change of d over the step, prescribed values excluded (they are the loading)
         dd = np.abs(self.d.vec.FV().NumPy() - lower)[self.free_d]
         info.dd_step = float(np.max(dd, initial=0.0))

@@ -311,6 +311,18 @@ class Solver(_Params):
         ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
         ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
         alternation for a step whose coupled Hessian is indefinite).
+    viscous_scheme : str
+        ``"implicit"``: ``Cv`` condensed out of the step (the normalised backward-Euler or BDF2
+        update, no u-Cv iteration); ``"rk5"``: the paper's Appendix, Lawson's explicit
+        fifth-order Runge-Kutta update with per-point sub-steps from its stability limit and
+        the u problem solved with ``Cv`` fixed, alternated with the update until ``u`` settles
+        (``cv_tol``).  ``"rk5"`` needs ``scheme = "staggered"``.
+    cv_tol : float
+        ``"rk5"``: the u-Cv alternation stops when ``max |u^j - u^(j-1)| < cv_tol``.
+    cv_maxit : int
+        ``"rk5"``: most u-Cv alternations in one u solve.
+    rk_safety : float
+        ``"rk5"``: fraction of the stability limit a sub-step may use, in ``(0, 1]``.
     compile : str
         How the forms are compiled: ``"fast"`` (NGSolve's expression compiler, no start-up
         cost), ``"real"`` (C++ code, 2.5-4x faster assembly for 5-10 s of compile time per form
@@ -337,6 +349,10 @@ class Solver(_Params):
     time_scheme: str = "euler"
     predictor: bool = True
     scheme: str = "staggered"
+    viscous_scheme: str = "implicit"
+    cv_tol: float = 1e-6
+    cv_maxit: int = 100
+    rk_safety: float = 0.9
     compile: str = "fast"
 
     def __post_init__(self):
@@ -345,6 +361,14 @@ class Solver(_Params):
         check_choice(o, "time_scheme", self.time_scheme, {"euler", "bdf2"})
         _set(self, "predictor", check_bool(o, "predictor", self.predictor))
         check_choice(o, "compile", self.compile, {"none", "fast", "real"})
+        check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
+        if self.viscous_scheme == "rk5" and self.scheme != "staggered":
+            raise ParameterError(f"{o}.viscous_scheme = 'rk5' needs scheme = 'staggered' (the u-Cv "
+                             f"alternation of the paper's Appendix), not {self.scheme!r}")
+        _set(self, "cv_tol", check_real(o, "cv_tol", self.cv_tol, 0.0, 1.0, lo_open=True))
+        _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
+        _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
+                                           lo_open=True))
         _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2, lo_open=True))
         _set(self, "newton_maxit", check_int(o, "newton_maxit", self.newton_maxit, 1, 1000))
         _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5, lo_open=True))
@@ -739,6 +763,19 @@ _SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): Bar
 
 #: run configurations by their ``kind``
 RUNS: dict = {"bar": BarRun, "cutting": CuttingRun, "prenotched": PrenotchedRun}
+
+
+def describes(stored: Mapping[str, Any], config) -> bool:
+    """Whether the stored (JSON) configuration ``stored`` describes the run ``config``.
+
+    Both are read through the dataclasses, so a file written before a field was added (with
+    a default that keeps the old behaviour) still describes the same run; an unreadable one
+    does not."""
+    try:
+        old = run_from_dict(stored)
+    except (ParameterError, TypeError, ValueError):
+        return False
+    return old.to_dict() == config.to_dict()
 
 
 def run_from_dict(data: Mapping[str, Any]):

@@ -12,7 +12,6 @@ stopped.  An output directory that holds a different run is refused unless ``ove
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import resource
 import time
@@ -23,7 +22,7 @@ import numpy as np
 import ngsolve as ngs
 
 from . import results
-from .params import ParameterError, run_from_dict
+from .params import ParameterError, describes, run_from_dict
 from .stepper import StepFailure, Stepper
 
 
@@ -63,13 +62,12 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     if resume:
         if not (out / "checkpoint.pkl").exists():
             raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
-        if cfg_file.exists() and results.read_json(cfg_file) != json.loads(json.dumps(
-                results._jsonable(cfg))):
+        if cfg_file.exists() and not describes(results.read_json(cfg_file), config):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
         return
     if cfg_file.exists() or (out / "history.csv").exists():
         old = results.read_json(cfg_file) if cfg_file.exists() else None
-        same = old == json.loads(json.dumps(results._jsonable(cfg)))
+        same = old is not None and describes(old, config)
         if not overwrite:
             what = "the same run" if same else "a different run"
             raise OutputDirError(f"output directory {out} already holds {what}; pass "

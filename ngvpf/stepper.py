@@ -147,6 +147,7 @@ class Stepper:
         m = self.model
         dt, landing = self._step_size(phase)
         cuts = 0
+        reason = ""
         wall0 = time.perf_counter()
         m.timers.reset()
         while True:
@@ -155,6 +156,7 @@ class Stepper:
                 break
             except SolverError as err:
                 cuts += 1
+                reason = err.reason
                 if cuts > s.max_cuts or dt * s.dt_cut < s.dt_min:
                     self.problem.restore()
                     m.set_viscous_mode(phase.viscous, dt)
@@ -181,6 +183,7 @@ class Stepper:
         dt_max = s.dt_max if phase.dt_max is None else phase.dt_max
         self.dt_next = min(max(base * fac, s.dt_min), dt_max)
         row = {"step": self.step, "phase": phase.name, "t": self.t, "dt": dt, "cuts": cuts,
+               "cut_reason": reason,
                "ubar": p.ubar, "reaction": R, "stress": R / p.reaction_scale,
                "staggered": info.staggered, "newton": info.newton, "pdas": info.pdas,
                "newton_decrement": info.decrement, "stagger_dd": info.dd_last,

@@ -10,12 +10,13 @@ continues where it stopped.
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import sys
 import time
 from pathlib import Path
 
 from . import results
+from .params import describes
 from .runner import OutputDirError, run
 
 
@@ -38,8 +39,7 @@ def study_parser(name: str, description: str) -> argparse.ArgumentParser:
 
 def same_config(path: Path, config) -> bool:
     f = path / "config.json"
-    return f.exists() and results.read_json(f) == json.loads(
-        json.dumps(results._jsonable(config.to_dict())))
+    return f.exists() and describes(results.read_json(f), config)
 
 
 def progress_printer(name: str, every: int = 50):
@@ -73,6 +73,53 @@ def run_cases(cases: dict, out: Path, args) -> dict:
         print(f"[{name}] {res.summary['status']}: {res.summary['steps']} steps, "
               f"{res.summary['wall_time_s']:.1f} s", flush=True)
     return summaries
+
+
+def finished_run(root: Path, config, free=(("loading", "a_stop"),)):
+    """The finished run (``summary.json`` status ``ok``) under ``root`` that describes
+    ``config`` up to the fields ``free`` (``(section, field)`` pairs; by default the crack length
+    that ends a cutting run), the one that got furthest (``a_final``) if several do; ``None``
+    if there is none.  Lets a study plot the cases that have been run, full or shortened."""
+    from .params import ParameterError, run_from_dict
+
+    def canon(c):
+        d = c.to_dict()
+        for sec, key in free:
+            if isinstance(d.get(sec), dict):
+                d[sec] = {**d[sec], key: None}
+        return d
+
+    want = canon(config)
+    best, best_a = None, -math.inf
+    if not root.is_dir():
+        return None
+    for d in sorted(p for p in root.iterdir() if p.is_dir()):
+        f, c = d / "summary.json", d / "config.json"
+        if not (f.exists() and c.exists()):
+            continue
+        try:
+            same = canon(run_from_dict(results.read_json(c))) == want
+        except (ParameterError, TypeError, ValueError):
+            continue
+        s = results.read_json(f)
+        a = s.get("a_final") or 0.0
+        if same and s.get("status") == "ok" and a > best_a:
+            best, best_a = d, a
+    return best
+
+
+def collect_cases(cases: dict, root: Path) -> dict:
+    """``name -> summary`` of the cases of ``cases`` that have a finished run under ``root``
+    (:func:`finished_run`); the summary gains ``run_dir``.  Missing cases are listed."""
+    out = {}
+    for name, cfg in cases.items():
+        d = finished_run(root, cfg)
+        if d is None:
+            print(f"[{name}] no finished run under {root}: left out")
+            continue
+        out[name] = {**results.read_json(d / "summary.json"), "run_dir": str(d)}
+        print(f"[{name}] from {d}")
+    return out
 
 
 def write_study_summary(out: Path, summary: dict):

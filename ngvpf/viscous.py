@@ -10,6 +10,11 @@ The step is :func:`ngvpf.energies.viscous_update`, evaluated for all points at o
 ``GridFunction.Interpolate`` (vectorised in C++).  The limits are exact: ``tau = 0`` gives
 ``Cv = C``, ``tau = inf`` gives ``Cv = Cv_n``; in between a normalised backward-Euler step
 (first order) or its BDF2 analogue (second order), stable for every ``dt/tau``.
+
+The paper's scheme is also available (:meth:`ViscousStrain.explicit_update`): Lawson's explicit
+fifth-order Runge-Kutta method on the flow rule :func:`ngvpf.energies.viscous_rate`, with as
+many sub-steps at each point as its stability limit needs there (``C : Cv^-1`` reaches 1e4 in
+broken elements, so a point there takes thousands of sub-steps where the bulk takes one).
 """
 from __future__ import annotations
 
@@ -21,6 +26,47 @@ from ngsolve.comp import IntegrationRuleSpace
 
 from . import energies
 from .kinematics import Sym3
+
+
+#: Lawson (1966), "An order five Runge-Kutta process with extended region of stability":
+#: the rows of the (strictly lower) Butcher matrix and the weights; nodes = row sums
+LAWSON5_A = ((),
+             (1 / 12,),
+             (-1 / 8, 3 / 8),
+             (3 / 5, -9 / 10, 4 / 5),
+             (39 / 80, -9 / 20, 3 / 20, 9 / 16),
+             (-59 / 35, 66 / 35, 48 / 35, -12 / 7, 8 / 7))
+LAWSON5_B = (7 / 90, 0.0, 16 / 45, 2 / 15, 16 / 45, 7 / 90)
+#: the method is stable on the real interval [-LAWSON5_STABILITY, 0] (|R(z)| <= 1; computed
+#: from its stability function in the tests)
+LAWSON5_STABILITY = 3.734
+
+
+def lawson5_substeps(rho_dt, safety: float = 0.9):
+    """Sub-steps per point for a step whose (estimated) Jacobian spectral radius times ``dt``
+    is ``rho_dt``: the least power of two ``m`` with ``rho_dt/m <= safety * 3.734``.  Powers of
+    two group the points into few batches."""
+    m = np.maximum(np.asarray(rho_dt, dtype=float) / (safety * LAWSON5_STABILITY), 1.0)
+    return (2.0 ** np.ceil(np.log2(m) - 1e-12)).astype(np.int64)
+
+
+def lawson5_integrate(rhs, y0, m: int):
+    """Integrate ``y' = rhs(s, y)`` over ``s in [0, 1]`` with ``m`` equal Lawson steps."""
+    y = np.array(y0, dtype=float)
+    hs = 1.0 / m
+    for j in range(m):
+        s0 = j * hs
+        k = []
+        for a_row, c in zip(LAWSON5_A, (sum(r) for r in LAWSON5_A)):
+            yi = y.copy()
+            for a, kk in zip(a_row, k):
+                if a != 0.0:
+                    yi += (hs * a) * kk
+            k.append(rhs(s0 + c * hs, yi))
+        for b, kk in zip(LAWSON5_B, k):
+            if b != 0.0:
+                y += (hs * b) * kk
+    return y
 
 
 def quadrature_rules(mesh, order: int):
@@ -169,6 +215,44 @@ class ViscousStrain:
             base[:, ok] = comps[:, ok]
         hq[ok] = hh[ok]
         self.bdf2_fallback = int((~ok).sum())
+
+    def explicit_update(self, c_start: np.ndarray, c_end: np.ndarray, dt: float, tau: float,
+                        safety: float = 0.9) -> int:
+        """``Cv`` at the end of a step by Lawson's explicit fifth-order Runge-Kutta method (the
+        paper's Appendix) from ``Cv_n``, with ``C`` linear in time between the stored
+        components ``c_start`` and ``c_end`` (arrays in the layout of the space).
+
+        Each point takes ``m`` equal sub-steps (:func:`lawson5_substeps`) with the spectral
+        radius bounded by ``h max(C_start : Cv_n^-1, C_end : Cv_n^-1)``, ``h = dt/tau``.
+        ``det Cv = 1`` holds by construction (the stored components determine the rest).
+        Returns the largest sub-step count; raises :class:`~ngvpf.solvers.SolverError` if the
+        result is not a finite positive definite tensor.
+        """
+        from .solvers import SolverError
+        kin = self.kin
+        h = dt / tau
+        v0 = self._arrays(self.gf_n).copy()
+        Cv0 = kin.viscous_tensor(v0)
+        i1 = np.maximum(kin.viscous_tensor(c_start).inner_inv(Cv0),
+                        kin.viscous_tensor(c_end).inner_inv(Cv0))
+        m_pt = lawson5_substeps(h * i1, safety)
+        out = self._arrays(self.gf)
+        for m in np.unique(m_pt):
+            idx = m_pt == m
+            cs, ce = c_start[..., idx], c_end[..., idx]
+
+            def rhs(s, v, cs=cs, ce=ce):
+                C = kin.viscous_tensor((1.0 - s) * cs + s * ce)
+                return kin.stored_array(energies.viscous_rate(C, kin.viscous_tensor(v), 1.0)) * h
+
+            out[..., idx] = lawson5_integrate(rhs, v0[..., idx], int(m))
+        T = kin.viscous_tensor(out)
+        ok = np.isfinite(out).all() and np.all(T.t11 > 0) and np.all(np.asarray(T.det2()) > 0)
+        if not ok:
+            raise SolverError("explicit viscous update failed",
+                              "a non-finite or non-positive-definite Cv after the Runge-Kutta "
+                              "sub-steps")
+        return int(m_pt.max(initial=1))
 
     def update_cf(self, C: Sym3, mode: str):
         """The stored components of the updated ``Cv`` as one CoefficientFunction of ``C`` and

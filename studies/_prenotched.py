@@ -37,8 +37,14 @@ def prenotched_config(lambdadot: float, tau: float, beta: float = 5.0, chi: floa
 def main(name: str, doc: str, tau: float, rates, quick_rates, profile_rates, regimes=None,
          argv=None):
     p = study_parser(name, doc.split("\n")[0])
+    p.add_argument("--rates", type=str, default=None,
+                   help="comma-separated subset of lambdadot values (default: the study's)")
     args = p.parse_args(argv)
     rates = quick_rates if args.quick else rates
+    if args.rates is not None:
+        rates = tuple(float(r) for r in args.rates.split(","))
+        if not all(r > 0 for r in rates):
+            p.error(f"--rates: every lambdadot must be positive, got {args.rates}")
     cases = {f"{'quick_' if args.quick else ''}tau{tau:g}_rate{r:g}":
              prenotched_config(r, tau, quick=args.quick) for r in rates}
     summaries = run_cases(cases, args.out, args)

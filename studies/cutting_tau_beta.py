@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cutting import cutting_config  # noqa: E402
 from ngvpf import plots, results  # noqa: E402
-from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
+from ngvpf.study import (collect_cases, main_guard, run_cases, study_parser,  # noqa: E402
+                         write_study_summary)
 
 BETAS = (1.0, 5.0, 10.0)
 TAUS = (0.1, 0.3, 1.0, 3.0)
@@ -40,18 +41,25 @@ def configs(quick=False, betas=BETAS, taus=TAUS):
 def main(argv=None):
     p = study_parser("cutting_tau_beta", __doc__.split("\n")[0])
     p.add_argument("--cases", type=Path, default=Path("results") / "cutting_cases")
+    p.add_argument("--collect", action="store_true",
+                   help="run nothing: tabulate and plot the cases with a finished run in --cases "
+                        "(full or stopped early with --a-stop; the furthest one)")
     args = p.parse_args(argv)
     betas, taus = (BETAS, TAUS) if not args.quick else ((1.0, 5.0), (0.3, 1.0))
     cases = configs(args.quick, betas, taus)
-    summaries = run_cases(cases, args.cases, args)
+    summaries = (collect_cases(cases, args.cases) if args.collect
+                 else run_cases(cases, args.cases, args))
     rows = []
     for name, cfg in cases.items():
+        if name not in summaries:
+            continue
         s = summaries[name]
         rows.append({"case": name, "beta": cfg.material.beta, "tau": cfg.material.tau,
                      **{k: s.get(k) for k in ("steady_speed", "tearing_energy",
                                               "tearing_energy_viscous", "tearing_energy_fracture",
                                               "tearing_energy_analytic", "energy_balance_error",
-                                              "wall_time_s", "steps")}})
+                                              "wall_time_s", "steps", "a_final")},
+                     "steady_window": (s.get("phases") or {}).get("steady")})
     args.out.mkdir(parents=True, exist_ok=True)
     results.write_csv(args.out / "speed_tau_beta.csv", rows)
     plots.speed_vs_tau(rows, args.out / "fig7_speed_tau.png")

@@ -3,7 +3,7 @@
 chi = 15, beta = 5, tau = 0.1; lambdadot in {0.001, 0.003, 0.01, 0.03, 0.1}: nominal stress
 Pbar = F/(h w) vs stretch, onset, peak, powers.
 
-    python studies/prenotched_tau01.py [--quick] [--out DIR]
+    python studies/prenotched_tau01.py [--quick] [--out DIR] [--rates 0.01,0.1]
 
 Writes one run per rate, ``DIR/prenotched.csv``, ``DIR/stress_stretch_tau0.1.png``,
 ``DIR/powers_tau0.1.png`` and ``DIR/summary.json`` (``lambdadot``, ``onset_stretch``,

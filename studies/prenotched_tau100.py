@@ -6,7 +6,7 @@ elastic power, viscous and fracture dissipation rates at onset (and at the peak)
 the external power, and the stress profiles P, P_eq, P_neq ahead of the tip at the peak for
 lambdadot = 0.002, 0.004 and 0.1.
 
-    python studies/prenotched_tau100.py [--quick] [--out DIR]
+    python studies/prenotched_tau100.py [--quick] [--out DIR] [--rates 0.004,0.1]
 
 Writes one run per rate, ``DIR/prenotched.csv``, ``DIR/stress_stretch_tau100.png``,
 ``DIR/powers_tau100.png``, ``DIR/profiles_tau100.png`` and ``DIR/summary.json``.

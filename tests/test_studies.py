@@ -46,3 +46,29 @@ def test_bar_rupture_quick(tmp_path):
     assert s["onset_stress"][0] < s["onset_stress"][1] < s["onset_stress"][2]
     assert max(s["energy_balance_error"]) < 0.01
     assert (tmp_path / "fig5_rupture.png").stat().st_size > 10_000
+
+
+def test_finished_run_ignores_only_the_stop_length(tmp_path):
+    """A study collecting its cases takes the finished run of the same case that got furthest,
+    whatever crack length ended it, and nothing of another case or of a failed run."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting import cutting_config
+    from ngvpf import results
+    from ngvpf.study import collect_cases, finished_run
+
+    def fake(name, cfg, status="ok", a_final=None):
+        d = tmp_path / name
+        d.mkdir()
+        results.write_json(d / "config.json", cfg.to_dict())
+        results.write_json(d / "summary.json", {"status": status, "a_final": a_final})
+
+    base = cutting_config(tau=0.1, quick=True)
+    at = lambda a: base.replace(loading=base.loading.replace(a_stop=a))
+    fake("short", at(12.0), a_final=12.0)
+    fake("long", at(18.0), a_final=18.0)
+    fake("failed", at(20.0), status="failed", a_final=19.0)
+    fake("other", cutting_config(tau=0.3, quick=True), a_final=20.0)
+    assert finished_run(tmp_path, base).name == "long"
+    assert finished_run(tmp_path, cutting_config(tau=1.0, quick=True)) is None
+    got = collect_cases({"a": base, "b": cutting_config(tau=1.0, quick=True)}, tmp_path)
+    assert list(got) == ["a"] and got["a"]["run_dir"].endswith("long")

@@ -125,7 +125,7 @@ def cutting_numerics(config) -> dict:
     """Whether a cutting configuration uses the converged numerics, in what it differs and,
     where measured (elastic case), how far its steady speed is from the converged one."""
     s, g = config.solver, config.geometry
-    fixed = s.dt_grow == 1.0 and s.dt0 == s.dt_max
+    fixed = s.dt0 == s.dt_max and s.dd_target >= 1.0     # no damage-rate step control
     step = f"dt={s.dt_max:g}" if fixed else s.dd_target
     differs = []
     if g.band_h > CONVERGED_CUTTING["band_h"]:
