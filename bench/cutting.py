@@ -194,7 +194,8 @@ def compare(rows, ref):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--taus", default="0,0.1", help="comma-separated tau values (the cases)")
-    ap.add_argument("--configs", default="default,paper_res,paper")
+    ap.add_argument("--configs", default="default,paper",
+                    help="comma-separated, from: " + ", ".join(CONFIGS))
     ap.add_argument("--a-stop", type=float, default=None)
     ap.add_argument("--t-max-paper", type=float, default=None,
                     help="end the paper-faithful propagation at this time and extrapolate")
