@@ -38,7 +38,7 @@ from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import results  # noqa: E402
 from ngvpf.runner import performance  # noqa: E402
-from ngvpf.study import same_config  # noqa: E402
+from ngvpf.study import finished_run  # noqa: E402
 
 #: the paper's Appendix: tol_u = tol_d = 1e-3 on the rates |u^j - u^(j-1)|/dt and
 #: |d^j - d^(j-1)|/dt, i.e. 1e-3 dt on the changes; the step dt = 0.04 of MODEL.md section 8
@@ -166,14 +166,6 @@ def report(name, s, run_dir, t_full=None):
     return row
 
 
-def find_case(cases: Path, cfg):
-    for d in sorted(p for p in cases.iterdir() if p.is_dir()):
-        f = d / "summary.json"
-        if f.exists() and same_config(d, cfg) and results.read_json(f).get("status") == "ok":
-            return d
-    return None
-
-
 def compare(rows, ref):
     """Cost and error of every configuration relative to the first one."""
     base = rows[0]
@@ -215,7 +207,8 @@ def main(argv=None):
             cfg = config_for(name, tau, a.a_stop, a.quick,
                              a.t_max_paper if name == "paper" else None)
             print(f"[{name}] {CONFIGS[name][0]}, tau = {tau:g}", flush=True)
-            found = find_case(a.cases, cfg) if a.cases is not None else None
+            # a finished run of exactly this configuration
+            found = finished_run(a.cases, cfg, free=()) if a.cases is not None else None
             if found is not None:
                 print(f"[{name}] reporting the finished run {found}")
                 s, run_dir = results.read_json(found / "summary.json"), found

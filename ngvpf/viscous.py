@@ -26,6 +26,7 @@ from ngsolve.comp import IntegrationRuleSpace
 
 from . import energies
 from .kinematics import Sym3
+from .solvers import SolverError
 
 
 #: Lawson (1966), "An order five Runge-Kutta process with extended region of stability":
@@ -228,7 +229,6 @@ class ViscousStrain:
         Returns the largest sub-step count; raises :class:`~ngvpf.solvers.SolverError` if the
         result is not a finite positive definite tensor.
         """
-        from .solvers import SolverError
         kin = self.kin
         h = dt / tau
         v0 = self._arrays(self.gf_n).copy()
