@@ -363,8 +363,9 @@ class Solver(_Params):
         check_choice(o, "compile", self.compile, {"none", "fast", "real"})
         check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
         if self.viscous_scheme == "rk5" and self.scheme != "staggered":
-            raise ParameterError(f"{o}.viscous_scheme = 'rk5' needs scheme = 'staggered' (the u-Cv "
-                             f"alternation of the paper's Appendix), not {self.scheme!r}")
+            raise ParameterError(f"{o}.viscous_scheme = 'rk5' needs scheme = 'staggered' (the "
+                                 f"u-Cv alternation of the paper's Appendix), not "
+                                 f"{self.scheme!r}")
         _set(self, "cv_tol", check_real(o, "cv_tol", self.cv_tol, 0.0, 1.0, lo_open=True))
         _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
         _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
@@ -765,8 +766,9 @@ _SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): Bar
 RUNS: dict = {"bar": BarRun, "cutting": CuttingRun, "prenotched": PrenotchedRun}
 
 
-def describes(stored: Mapping[str, Any], config) -> bool:
-    """Whether the stored (JSON) configuration ``stored`` describes the run ``config``.
+def describes(stored: Mapping[str, Any], config, free=()) -> bool:
+    """Whether the stored (JSON) configuration ``stored`` describes the run ``config``, up to
+    the fields ``free`` (``(section, field)`` pairs, e.g. ``("loading", "a_stop")``).
 
     Both are read through the dataclasses, so a file written before a field was added (with
     a default that keeps the old behaviour) still describes the same run; an unreadable one
@@ -775,7 +777,14 @@ def describes(stored: Mapping[str, Any], config) -> bool:
         old = run_from_dict(stored)
     except (ParameterError, TypeError, ValueError):
         return False
-    return old.to_dict() == config.to_dict()
+
+    def canon(c):
+        d = c.to_dict()
+        for sec, key in free:
+            if isinstance(d.get(sec), dict):
+                d[sec] = {**d[sec], key: None}
+        return d
+    return canon(old) == canon(config)
 
 
 def run_from_dict(data: Mapping[str, Any]):

@@ -80,30 +80,16 @@ def finished_run(root: Path, config, free=(("loading", "a_stop"),)):
     ``config`` up to the fields ``free`` (``(section, field)`` pairs; by default the crack length
     that ends a cutting run), the one that got furthest (``a_final``) if several do; ``None``
     if there is none.  Lets a study plot the cases that have been run, full or shortened."""
-    from .params import ParameterError, run_from_dict
-
-    def canon(c):
-        d = c.to_dict()
-        for sec, key in free:
-            if isinstance(d.get(sec), dict):
-                d[sec] = {**d[sec], key: None}
-        return d
-
-    want = canon(config)
     best, best_a = None, -math.inf
     if not root.is_dir():
         return None
     for d in sorted(p for p in root.iterdir() if p.is_dir()):
         f, c = d / "summary.json", d / "config.json"
-        if not (f.exists() and c.exists()):
-            continue
-        try:
-            same = canon(run_from_dict(results.read_json(c))) == want
-        except (ParameterError, TypeError, ValueError):
+        if not (f.exists() and c.exists() and describes(results.read_json(c), config, free)):
             continue
         s = results.read_json(f)
         a = s.get("a_final") or 0.0
-        if same and s.get("status") == "ok" and a > best_a:
+        if s.get("status") == "ok" and a > best_a:
             best, best_a = d, a
     return best
 

@@ -38,6 +38,7 @@ LAWSON5_A = ((),
              (39 / 80, -9 / 20, 3 / 20, 9 / 16),
              (-59 / 35, 66 / 35, 48 / 35, -12 / 7, 8 / 7))
 LAWSON5_B = (7 / 90, 0.0, 16 / 45, 2 / 15, 16 / 45, 7 / 90)
+LAWSON5_C = tuple(sum(row) for row in LAWSON5_A)
 #: the method is stable on the real interval [-LAWSON5_STABILITY, 0] (|R(z)| <= 1; computed
 #: from its stability function in the tests)
 LAWSON5_STABILITY = 3.734
@@ -58,7 +59,7 @@ def lawson5_integrate(rhs, y0, m: int):
     for j in range(m):
         s0 = j * hs
         k = []
-        for a_row, c in zip(LAWSON5_A, (sum(r) for r in LAWSON5_A)):
+        for a_row, c in zip(LAWSON5_A, LAWSON5_C):
             yi = y.copy()
             for a, kk in zip(a_row, k):
                 if a != 0.0:
