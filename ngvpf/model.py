@@ -34,6 +34,7 @@ import numpy as np
 import ngsolve as ngs
 
 from . import energies
+from .forms import SplitEnergyForm
 from .params import Discretisation, Material, Solver
 from .solvers import (DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton, SolverError,
                       Timers, _csr, primal_dual_active_set)
@@ -260,18 +261,20 @@ class PhaseFieldModel:
         return self._cached(("d",), build)
 
     def coupled_form(self, neq: bool):
-        """The incremental functional Pi(u, d) on the compound space (coupled Newton)."""
+        """The incremental functional Pi(u, d) on the compound space (coupled Newton): the
+        stored energy ``g(d) W(u)`` and the damage terms, quadratic in ``d``
+        (:class:`~ngvpf.forms.SplitEnergyForm`)."""
         def build():
             ut, dt_ = self.X.TrialFunction()
             _, Ct = self.strain(ut)
             gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
-            Pi = (self.m * self.g(dt_) * self.elastic_energy_density(Ct, neq)
-                  + energies.fracture_energy_density(dt_, gd2, self.mat.chi)
-                  + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
-                                                      self.dt_eff))
-            a = ngs.BilinearForm(self.X, symmetric=True)
-            a += ngs.Variation(self._compile(Pi) * self.dx)
-            return a
+            stored = self.m * self.g(dt_) * self.elastic_energy_density(Ct, neq)
+            # quadratic in d: its Hessian is assembled only when dt_eff changes
+            damage = (energies.fracture_energy_density(dt_, gd2, self.mat.chi)
+                      + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
+                                                          self.dt_eff))
+            return SplitEnergyForm(self.X, self._compile(stored), self._compile(damage),
+                                   self.dx, hessian_key=self.dt_eff.Get)
         return self._cached(("coupled", neq), build)
 
     def _build_coupled(self):

@@ -571,8 +571,9 @@ class CuttingLoading(_Params):
     insert_steps : int
         Increments that raise ``d`` on the crack segment from 0 to 1.
     t_max : float
-        Largest propagation time (``tau_d``); the run ends earlier when the tip reaches
-        ``a_stop``.
+        Largest propagation time (``tau_d``), a safeguard against a crack that stalls; the run
+        normally ends when the tip reaches ``a_stop``.  1000 lets the slowest cases of the
+        paper's grids (speeds ~0.1) cross the specimen.
     a_stop : float or None
         Crack length that ends the run (default ``height - 5``).
     tip_level : float
@@ -589,7 +590,7 @@ class CuttingLoading(_Params):
     lambda_pre: float = 2.0
     prestretch_steps: int = 4
     insert_steps: int = 10
-    t_max: float = 100.0
+    t_max: float = 1000.0
     a_stop: float | None = None
     tip_level: float = 0.5
     snapshots: tuple = (50.0,)

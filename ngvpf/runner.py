@@ -62,8 +62,11 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     if resume:
         if not (out / "checkpoint.pkl").exists():
             raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
-        if cfg_file.exists() and not describes(results.read_json(cfg_file), config):
+        # a run may be continued with a later time limit (t_max), nothing else changed
+        if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
+                                               (("loading", "t_max"),)):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
+        results.write_json(cfg_file, cfg)
         return
     if cfg_file.exists() or (out / "history.csv").exists():
         old = results.read_json(cfg_file) if cfg_file.exists() else None

@@ -42,6 +42,25 @@ def same_config(path: Path, config) -> bool:
     return f.exists() and describes(results.read_json(f), config)
 
 
+#: fields that only end a run: a finished run that stopped for another reason is the same run
+STOP_TIME = (("loading", "t_max"),)
+
+
+def finished_same_run(path: Path, config) -> bool:
+    """``path`` holds a finished run (status ``ok``) of ``config``: the same configuration, or
+    one that differs only in ``t_max`` and ended at ``a_stop`` before either time limit."""
+    f, c = path / "summary.json", path / "config.json"
+    if not (f.exists() and c.exists()):
+        return False
+    s = results.read_json(f)
+    if s.get("status") != "ok":
+        return False
+    stored = results.read_json(c)
+    if describes(stored, config):
+        return True
+    return bool(s.get("reached_a_stop")) and describes(stored, config, STOP_TIME)
+
+
 def progress_printer(name: str, every: int = 50):
     t0 = time.perf_counter()
 
@@ -59,12 +78,13 @@ def run_cases(cases: dict, out: Path, args) -> dict:
     for name, cfg in cases.items():
         d = out / name
         done = d / "summary.json"
-        if (not args.overwrite and done.exists() and same_config(d, cfg)
-                and results.read_json(done).get("status") == "ok"):
+        if not args.overwrite and finished_same_run(d, cfg):
             print(f"[{name}] already done, reusing {done}")
             summaries[name] = results.read_json(done)
             continue
-        resume = bool(args.resume and (d / "checkpoint.pkl").exists() and same_config(d, cfg))
+        resume = bool(args.resume and (d / "checkpoint.pkl").exists()
+                      and (same_config(d, cfg) or describes(results.read_json(d / "config.json"),
+                                                            cfg, STOP_TIME)))
         print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
         log = None if args.quiet else progress_printer(name)
         res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,
@@ -75,10 +95,10 @@ def run_cases(cases: dict, out: Path, args) -> dict:
     return summaries
 
 
-def finished_run(root: Path, config, free=(("loading", "a_stop"),)):
+def finished_run(root: Path, config, free=(("loading", "a_stop"),) + STOP_TIME):
     """The finished run (``summary.json`` status ``ok``) under ``root`` that describes
     ``config`` up to the fields ``free`` (``(section, field)`` pairs; by default the crack length
-    that ends a cutting run), the one that got furthest (``a_final``) if several do; ``None``
+    and the time that end a cutting run), the one that got furthest (``a_final``) if several do; ``None``
     if there is none.  Lets a study plot the cases that have been run, full or shortened."""
     best, best_a = None, -math.inf
     if not root.is_dir():

@@ -10,6 +10,7 @@ Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for t
 
     python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
                               [--tau T] [--band-h H] [--order P] [--dt DT] [--a-stop A]
+                              [--t-max T]
                               [--insert-viscous frozen|relaxed]
                               [--resume] [--overwrite] [--checkpoint-every N]
 
@@ -84,6 +85,9 @@ def main(argv=None):
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,
                    help="crack length that ends the run (default: height - 5; quick: 20)")
+    p.add_argument("--t-max", type=float, default=None,
+                   help="largest propagation time, a safeguard for slow cracks (default: "
+                        f"{CuttingLoading.t_max:g})")
     p.add_argument("--insert-viscous", choices=("frozen", "relaxed"), default="frozen",
                    help="Cv while the cut is inserted: frozen (the paper) or relaxed (Cv = C)")
     args = p.parse_args(argv)
@@ -91,6 +95,8 @@ def main(argv=None):
                          args.order, args.dt, quick=args.quick)
     if args.a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=args.a_stop))
+    if args.t_max is not None:
+        cfg = cfg.replace(loading=cfg.loading.replace(t_max=args.t_max))
     if args.insert_viscous != cfg.loading.insert_viscous:
         cfg = cfg.replace(loading=cfg.loading.replace(insert_viscous=args.insert_viscous))
     log = None if args.quiet else progress_printer("cutting")

@@ -72,3 +72,25 @@ def test_finished_run_ignores_only_the_stop_length(tmp_path):
     assert finished_run(tmp_path, cutting_config(tau=1.0, quick=True)) is None
     got = collect_cases({"a": base, "b": cutting_config(tau=1.0, quick=True)}, tmp_path)
     assert list(got) == ["a"] and got["a"]["run_dir"].endswith("long")
+
+
+def test_a_run_that_reached_a_stop_does_not_depend_on_t_max(tmp_path):
+    """A study reuses a finished case stored with another time limit only if that limit did not
+    end it (the crack reached a_stop); a run cut short by t_max is run again."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting import cutting_config
+    from ngvpf import results
+    from ngvpf.study import finished_same_run
+
+    cfg = cutting_config(tau=0.1, quick=True)
+    old = cfg.replace(loading=cfg.loading.replace(t_max=100.0))
+    for name, reached in (("reached", True), ("cut", False)):
+        d = tmp_path / name
+        d.mkdir()
+        results.write_json(d / "config.json", old.to_dict())
+        results.write_json(d / "summary.json", {"status": "ok", "reached_a_stop": reached})
+    assert finished_same_run(tmp_path / "reached", cfg)
+    assert not finished_same_run(tmp_path / "cut", cfg)
+    assert finished_same_run(tmp_path / "cut", old)
+    # any other change is another run
+    assert not finished_same_run(tmp_path / "reached", cutting_config(tau=0.3, quick=True))

@@ -1,0 +1,71 @@
+"""The split energy form (ngvpf.forms): energy, gradient and Hessian of the sum equal those of
+a single Variation of the whole integrand, also after the quadratic part's parameter changed."""
+import numpy as np
+import ngsolve as ngs
+import pytest
+
+from ngvpf import energies
+from ngvpf.forms import SplitEnergyForm
+from ngvpf.kinematics import MembraneKinematics
+
+# the two forms integrate the same terms in a different grouping: they agree to round-off,
+# relative to the largest entry (1e-12 leaves room for the summation order, ~1e-15 here)
+RTOL = 1e-12
+
+
+def _setup(mesh):
+    X = ngs.FESpace([ngs.VectorH1(mesh, order=1, dirichlet="left"), ngs.H1(mesh, order=1)])
+    (ut, dt_) = X.TrialFunction()
+    kin = MembraneKinematics
+    C = kin.right_cauchy_green(kin.deformation(ut))
+    dstar = ngs.GridFunction(ngs.H1(mesh, order=1))
+    dstar.Set(0.3 * ngs.x * ngs.y)
+    step = ngs.Parameter(0.05)
+    chi = 15.0
+    gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
+    stored = energies.degradation(dt_, 1e-6) * energies.psi_eq(C)
+    damage = (energies.fracture_energy_density(dt_, gd2, chi)
+              + energies.damage_viscous_increment(dt_, dstar, chi, step))
+    whole = ngs.BilinearForm(X, symmetric=True)
+    whole += ngs.Variation((stored + damage).Compile() * ngs.dx)
+    split = SplitEnergyForm(X, stored.Compile(), damage.Compile(), ngs.dx, step.Get)
+    x = ngs.GridFunction(X)
+    x.components[0].Set((0.2 * ngs.x * ngs.y, 0.1 * ngs.x))
+    x.components[1].Set(0.5 * ngs.x * ngs.x)
+    return whole, split, x.vec, step
+
+
+def _compare(whole, split, x):
+    assert split.Energy(x) == pytest.approx(whole.Energy(x), rel=RTOL)
+    r1, r2 = x.CreateVector(), x.CreateVector()
+    whole.Apply(x, r1)
+    split.Apply(x, r2)
+    a1, a2 = r1.FV().NumPy(), r2.FV().NumPy()
+    assert np.max(np.abs(a1 - a2)) <= RTOL * np.max(np.abs(a1))
+    whole.AssembleLinearization(x)
+    split.AssembleLinearization(x)
+    m1 = np.asarray(whole.mat.AsVector().FV().NumPy())
+    m2 = np.asarray(split.mat.AsVector().FV().NumPy())
+    assert np.max(np.abs(m1 - m2)) <= RTOL * np.max(np.abs(m1))
+
+
+def test_split_form_equals_the_single_variation(square_mesh):
+    whole, split, x, step = _setup(square_mesh)
+    _compare(whole, split, x)
+    # a second assembly at another point reuses the cached quadratic Hessian
+    x.FV().NumPy()[:] *= 0.7
+    _compare(whole, split, x)
+    # the step changes: the damage viscosity 3 chi/(4 dt) (d - d*)^2 changes its Hessian, the
+    # split form must notice (a stale Hessian differs far beyond round-off on the d-d block)
+    step.Set(0.01)
+    _compare(whole, split, x)
+
+
+def test_split_form_matrix_object_is_kept(square_mesh):
+    """The direct solvers reuse their analysis only while the matrix object is the same."""
+    _, split, x, step = _setup(square_mesh)
+    split.AssembleLinearization(x)
+    mat = split.mat
+    step.Set(0.02)
+    split.AssembleLinearization(x)
+    assert split.mat is mat
