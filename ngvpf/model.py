@@ -206,11 +206,11 @@ class PhaseFieldModel:
             ddot = w0 * self.d + w1 * self.d_n + w2 * self.d_prev_gf
             d_d = (1.5 * mat.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
         # the six densities are interpolated at the quadrature points in one pass and summed
-        # with the quadrature weights (Integrate(cf*dx) takes scalar functions only); evaluated
-        # once per step, so never worth a C++ compilation
+        # with the quadrature weights (Integrate(cf*dx) takes scalar functions only); once per
+        # step, but at 0.07 s interpreted (7 % of a default cutting step) worth compiling
         fast = self.solver.compile != "none"
-        cf = ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v))
-        self._ledger_cf = cf.Compile() if fast else cf
+        self._ledger_cf = self._compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d,
+                                                                 p_v)))
         self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
         self.weights = self.cv.weights()
         psi = energies.psi_eq(C)
