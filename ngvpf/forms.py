@@ -3,9 +3,9 @@ linearised once.
 
 A solver needs four things of an energy form: ``Energy(x)``, the gradient ``Apply(x, r)``,
 the Hessian ``AssembleLinearization(x)`` and the assembled matrix ``mat``.  A
-``BilinearForm`` holding ``Variation(E*dx)`` provides them; NGSolve's linearisation evaluates
-the second derivatives of the whole integrand for every pair of trial-function components at
-every quadrature point.  For the coupled (u, d) functional
+``BilinearForm`` holding ``Variation(E*dx)`` provides them; NGSolve's linearisation
+differentiates the whole integrand twice at every quadrature point, at a cost that grows with
+the number of trial-function components it depends on.  For the coupled (u, d) functional
 
     Pi(u, d) = g(d) W(C(u)) + [w(d, grad d) + 3 chi/(4 dt) (d - d*)^2]
 
@@ -13,8 +13,9 @@ the bracket is quadratic in ``d``: its Hessian depends on ``dt`` only.  :class:`
 takes the energy as the sum of a nonlinear and a quadratic part, assembles the Hessian of the
 quadratic part by the same ``Variation`` linearisation but only when its parameters change, and
 adds it to the Hessian of the nonlinear part.  Energy, gradient and Hessian are those of the
-sum, to round-off; the nonlinear part's linearisation has fewer component pairs (4 + 1 instead
-of 4 + 3 for the membrane), so the assembly is about twice as fast (``bench/scaling.py``).
+sum, to round-off.  The nonlinear part does not depend on ``grad d``; measured on the default
+cutting mesh, one assembly of the coupled Hessian takes 0.36 s instead of 0.66 s (viscous,
+``bench/scaling.py``) and 0.07 s + 0.1 s once per step instead of 0.16 s (elastic).
 """
 from __future__ import annotations
 

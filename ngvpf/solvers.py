@@ -277,8 +277,7 @@ class ProjectedNewton:
         self._inv = None
         self._inv_key = None
         self.max_qp = 50
-        # chord steps in the quadratic regime (see _chord); chords counts them over the solver's
-        # life
+        # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
         self.chord_rate = 0.1
         self.chords = 0
@@ -354,9 +353,9 @@ class ProjectedNewton:
                           f"{self.max_qp} inner iterations")
 
     def _chord(self, x, r, inv, active, dec, energy, lower, upper):
-        """Chord steps ``x <- P(x - K0^-1 r)`` with the last factorisation ``K0``, taken in the
-        quadratic regime instead of a new assembly and factorisation: each costs a gradient
-        and a solve.  Returns the decrement once it is below the tolerance, or ``None`` (``x``
+        """Chord steps ``x <- P(x - K0^-1 r)`` with the last factorisation ``K0``, taken instead
+        of a new assembly and factorisation once Newton contracts fast (a full step cut the
+        decrement by 1e-3): each costs a gradient and a solve.  Returns the decrement once it is below the tolerance, or ``None`` (``x``
         and ``r`` at the last accepted chord point) when a step does not shrink it by
         ``chord_rate``, changes the active set or is not admissible; Newton then continues
         from there."""
