@@ -49,6 +49,11 @@ def case_for(config, mesh=None):
     raise ParameterError(f"no case for run kind {config.kind!r}")
 
 
+#: the field that only limits how long a run goes on: a run resumed with another value, or one
+#: that ended for another reason, is the same run
+TIME_LIMIT = (("loading", "t_max"),)
+
+
 def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     cfg = config.to_dict()
     probe = out / ".write_test"
@@ -64,7 +69,7 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
             raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
         # a run may be continued with a later time limit (t_max), nothing else changed
         if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
-                                               (("loading", "t_max"),)):
+                                               TIME_LIMIT):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
         results.write_json(cfg_file, cfg)
         return

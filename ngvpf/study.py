@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import results
 from .params import describes
-from .runner import OutputDirError, run
+from .runner import TIME_LIMIT, OutputDirError, run
 
 
 def study_parser(name: str, description: str) -> argparse.ArgumentParser:
@@ -37,13 +37,9 @@ def study_parser(name: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-def same_config(path: Path, config) -> bool:
+def same_config(path: Path, config, free=()) -> bool:
     f = path / "config.json"
-    return f.exists() and describes(results.read_json(f), config)
-
-
-#: fields that only end a run: a finished run that stopped for another reason is the same run
-STOP_TIME = (("loading", "t_max"),)
+    return f.exists() and describes(results.read_json(f), config, free)
 
 
 def finished_same_run(path: Path, config) -> bool:
@@ -58,7 +54,7 @@ def finished_same_run(path: Path, config) -> bool:
     stored = results.read_json(c)
     if describes(stored, config):
         return True
-    return bool(s.get("reached_a_stop")) and describes(stored, config, STOP_TIME)
+    return bool(s.get("reached_a_stop")) and describes(stored, config, TIME_LIMIT)
 
 
 def progress_printer(name: str, every: int = 50):
@@ -83,8 +79,7 @@ def run_cases(cases: dict, out: Path, args) -> dict:
             summaries[name] = results.read_json(done)
             continue
         resume = bool(args.resume and (d / "checkpoint.pkl").exists()
-                      and (same_config(d, cfg) or describes(results.read_json(d / "config.json"),
-                                                            cfg, STOP_TIME)))
+                      and same_config(d, cfg, TIME_LIMIT))
         print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
         log = None if args.quiet else progress_printer(name)
         res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,
@@ -95,11 +90,11 @@ def run_cases(cases: dict, out: Path, args) -> dict:
     return summaries
 
 
-def finished_run(root: Path, config, free=(("loading", "a_stop"),) + STOP_TIME):
+def finished_run(root: Path, config, free=(("loading", "a_stop"),) + TIME_LIMIT):
     """The finished run (``summary.json`` status ``ok``) under ``root`` that describes
     ``config`` up to the fields ``free`` (``(section, field)`` pairs; by default the crack length
-    and the time that end a cutting run), the one that got furthest (``a_final``) if several do; ``None``
-    if there is none.  Lets a study plot the cases that have been run, full or shortened."""
+    and the time that end a cutting run), the one that got furthest (``a_final``) if several
+    do; ``None`` if there is none.  Lets a study plot the cases that have been run, full or shortened."""
     best, best_a = None, -math.inf
     if not root.is_dir():
         return None
