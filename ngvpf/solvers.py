@@ -379,8 +379,7 @@ class ProjectedNewton:
             if not np.array_equal(act, active):
                 return None
             t0 = time.perf_counter()
-            w_new = inv * r_trial
-            self._w_chord.data = w_new
+            self._w_chord.data = inv * r_trial
             dec_new = ngs.InnerProduct(self._w_chord, r_trial)
             self.timers.factorisation += time.perf_counter() - t0
             if not (math.isfinite(dec_new) and 0 <= dec_new <= self.chord_rate * dec):
