@@ -14,8 +14,12 @@ from ngvpf.params import (Discretisation, Material, MembraneGeometry,  # noqa: E
 from ngvpf.study import run_cases, study_parser, write_study_summary  # noqa: E402
 
 
+#: default element size of the refined band (the cutting runs' default)
+BAND_H = 0.25
+
+
 def prenotched_config(lambdadot: float, tau: float, beta: float = 5.0, chi: float = 15.0,
-                      band_h: float = 0.25, quick: bool = False, **solver_changes):
+                      band_h: float = BAND_H, quick: bool = False, **solver_changes):
     """Half specimen with the pre-crack a0 = 10 stretched at ``lambdadot``.  The step follows the
     stretch (at most 0.005 per step) and the damage rate (BDF2, dd_target 0.1, as in the cutting
     runs).  ``quick``: the reduced specimen of the cutting tests (half width 20, height 30,
@@ -45,8 +49,9 @@ def main(name: str, doc: str, tau: float, rates, quick_rates, profile_rates, reg
         rates = tuple(float(r) for r in args.rates.split(","))
         if not all(r > 0 for r in rates):
             p.error(f"--rates: every lambdadot must be positive, got {args.rates}")
-    cases = {f"{'quick_' if args.quick else ''}tau{tau:g}_rate{r:g}":
-             prenotched_config(r, tau, quick=args.quick) for r in rates}
+    mesh = "" if args.band_h == BAND_H else f"_h{args.band_h:g}"
+    cases = {f"{'quick_' if args.quick else ''}tau{tau:g}_rate{r:g}{mesh}":
+             prenotched_config(r, tau, band_h=args.band_h, quick=args.quick) for r in rates}
     summaries = run_cases(cases, args.out, args)
     curves, profiles, rows = {}, {}, []
     for (cname, cfg), r in zip(cases.items(), rates):
@@ -72,6 +77,7 @@ def main(name: str, doc: str, tau: float, rates, quick_rates, profile_rates, reg
         plots.prenotched_profiles(profiles, args.out / f"profiles_tau{tau:g}.png")
     write_study_summary(args.out, {
         "study": name, "quick": args.quick, "tau": tau, "beta": 5.0, "chi": 15.0,
+        "band_h": args.band_h,
         "lambdadot": list(rates),
         **{k: [row[k] for row in rows] for k in ("onset_stretch", "peak_stress", "peak_stretch",
                                                  "onset_stress")},

@@ -48,3 +48,22 @@ def test_quick_prenotched_regression(tmp_path):
 
 GOLD = {"onset_stretch": 1.3229680868994, "peak_stress": 6.1781999230237,
         "peak_stretch": 1.5114352577134}
+
+
+def test_summary_names_the_measured_mesh_error():
+    """A pre-notched summary carries the measured mesh offsets of its band size: at the
+    default band the peak stress is above that of the finest band (it falls with refinement),
+    and a band outside the sequence is said to be unmeasured."""
+    from _prenotched import prenotched_config
+    from ngvpf.problems.membrane import PRENOTCHED_MESH_SEQUENCE, prenotched_numerics
+    n = prenotched_numerics(prenotched_config(0.1, 100.0))
+    fast = n["mesh_offsets_measured"]["lambdadot=0.1"]
+    assert fast["reference_band_h"] == min(PRENOTCHED_MESH_SEQUENCE[0.1])
+    assert 0.0 < fast["peak_stress"] < 0.1 and fast["onset_stretch"] > 0.0
+    assert "7.2 %" in n["note"]
+    assert prenotched_numerics(prenotched_config(0.1, 100.0, band_h=0.2))[
+        "mesh_offsets_measured"] is None
+    # the sequence is monotone in the peak stress at both rates (what the note relies on)
+    for seq in PRENOTCHED_MESH_SEQUENCE.values():
+        peaks = [seq[h][1] for h in sorted(seq, reverse=True)]
+        assert peaks == sorted(peaks, reverse=True)

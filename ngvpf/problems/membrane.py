@@ -280,6 +280,44 @@ class CuttingCase:
 # ---------------------------------------------------------------------------------------------
 # pre-notched stretching (Section 5.3)
 # ---------------------------------------------------------------------------------------------
+#: Mesh sequence of the pre-notched runs, measured on the reduced specimen (half width 20,
+#: height 30, a0 = 5; its peak at band h 0.25, lambdadot 0.1 is the full-size one to 0.3 %),
+#: tau = 100, beta = 5, chi = 15, P1, default step control (halving the step moves every
+#: value by < 0.3 %): band_h -> (onset stretch, peak stress, peak stretch), per lambdadot.
+PRENOTCHED_MESH_SEQUENCE = {
+    0.1: {0.25: (1.3230, 6.1782, 1.5114), 0.177: (1.2730, 6.0630, 1.4984),
+          0.125: (1.2530, 5.8457, 1.4781), 0.088: (1.2330, 5.7611, 1.4710)},
+    0.004: {0.25: (1.4293, 3.9429, 1.5593), 0.125: (1.2993, 3.8921, 1.5393)},
+}
+
+
+def prenotched_numerics(config) -> dict:
+    """How far a pre-notched run's measured quantities are, at its band size, from those at
+    the finest band of :data:`PRENOTCHED_MESH_SEQUENCE` (``None`` where not measured)."""
+    h = config.geometry.band_h
+    offsets = {}
+    measured = config.discretisation.order_u == 1
+    for rate, seq in PRENOTCHED_MESH_SEQUENCE.items() if measured else ():
+        finest = min(seq)
+        if h in seq:
+            offsets[f"lambdadot={rate:g}"] = {
+                "reference_band_h": finest,
+                **{k: seq[h][i] / seq[finest][i] - 1.0
+                   for i, k in enumerate(("onset_stretch", "peak_stress", "peak_stretch"))}}
+    out = {"band_h": h, "mesh_offsets_measured": offsets or None}
+    if offsets:
+        worst = max(abs(o["peak_stress"]) for o in offsets.values())
+        out["note"] = (f"band h {h:g}: peak stress {100 * worst:.1f} % or less above that at the "
+                       f"finest band measured (tau = 100, reduced specimen), which still falls "
+                       f"with refinement; onset and peak stretch per rate in "
+                       f"mesh_offsets_measured")
+    else:
+        out["note"] = (f"band h {h:g}, order_u {config.discretisation.order_u}: not in the "
+                       f"measured mesh sequence (P1; "
+                       f"ngvpf.problems.membrane.PRENOTCHED_MESH_SEQUENCE)")
+    return out
+
+
 class PrenotchedCase:
     """The pre-notched half specimen (``d = 1`` on the crack segment from the start, ``Cv = I``)
     stretched at ``lambda = 1 + lambdadot t`` until the nominal stress has fallen to
@@ -357,7 +395,8 @@ class PrenotchedCase:
         cfg, h = self.config, stepper.history
         ld = cfg.loading
         out = {"lambdadot": ld.lambdadot, "beta": cfg.material.beta, "chi": cfg.material.chi,
-               "tau": cfg.material.tau, "band_h": cfg.geometry.band_h}
+               "tau": cfg.material.tau, "band_h": cfg.geometry.band_h,
+               "numerics": prenotched_numerics(cfg)}
         led = stepper.ledger
         out["energy_balance_error"] = abs(led.residual) / max(abs(led.W_ext), 1e-300)
         io = next((i for i, r in enumerate(h) if r["d_ahead"] > ld.onset_level), None)
