@@ -58,7 +58,11 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
         load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")
     if dt is not None:
-        solver.update(dt0=dt, dt_max=dt, dt_grow=1.0, dd_max=1.0, dd_target=1.0)
+        # fixed step, as in the paper: no damage-rate control and no per-step energy check;
+        # a step that still fails is cut, and the next ones double back to dt (with
+        # dt_grow = 1 a single cut at the start of propagation kept the whole run at dt/32)
+        solver.update(dt0=dt, dt_max=dt, dt_grow=2.0, dd_max=1.0, dd_target=1.0,
+                      balance_tol=1.0)
     solver.update(solver_changes)
     return CuttingRun(material=Material(beta=beta, chi=chi, tau=tau),
                       geometry=MembraneGeometry(**geom),

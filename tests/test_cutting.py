@@ -112,3 +112,36 @@ def test_summary_names_non_converged_numerics():
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
     assert not n["converged_settings"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
+
+
+@pytest.mark.slow
+def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
+    """A fixed-step run (``cutting_config(dt=...)``, the paper-like discretisation) keeps its
+    step: a step that fails is cut, and the following ones grow back to dt.  (With no growth
+    after a cut, one failure at the start of propagation kept a paper-like run at dt/32.)
+    The first propagation attempt is made to fail on purpose."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    from ngvpf.runner import run
+    from ngvpf.solvers import SolverError
+    from ngvpf.stepper import Stepper
+    attempt = Stepper._attempt
+    failed = []
+
+    def failing_once(self, phase, dt):
+        if phase.name == "propagation" and not failed:
+            failed.append(dt)
+            raise SolverError("forced failure", "test")
+        return attempt(self, phase, dt)
+
+    monkeypatch.setattr(Stepper, "_attempt", failing_once)
+    cfg = cutting_config(tau=0.0, quick=True, dt=0.04, time_scheme="euler")
+    cfg = cfg.replace(loading=cfg.loading.replace(a_stop=5.3))
+    rows = [r for r in run(cfg, None, threads=1).history if r["phase"] == "propagation"]
+    assert failed == [pytest.approx(0.04)]
+    assert rows[0]["cuts"] == 1 and rows[0]["dt"] == pytest.approx(0.02)
+    # one more step at the cut size (a cut step does not grow dt), then back to dt for good
+    assert rows[1]["dt"] == pytest.approx(0.02)
+    assert [r["dt"] for r in rows[2:]] == [pytest.approx(0.04)] * (len(rows) - 2)
+    assert len(rows) >= 5
