@@ -22,7 +22,7 @@ import numpy as np
 import ngsolve as ngs
 
 from . import results
-from .params import ParameterError, describes, run_from_dict
+from .params import ParameterError, describes
 from .stepper import StepFailure, Stepper
 
 
@@ -71,8 +71,7 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
         if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
                                                TIME_LIMIT):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
-        results.write_json(cfg_file, cfg)
-        return
+        return          # config.json is rewritten once the checkpoint has been checked
     if cfg_file.exists() or (out / "history.csv").exists():
         old = results.read_json(cfg_file) if cfg_file.exists() else None
         same = old is not None and describes(old, config)
@@ -146,8 +145,10 @@ class Run:
         state = None
         if resume:
             state = results.load_pickle(self.out / "checkpoint.pkl")
-            if run_from_dict(state["config"]) != self.config:
+            # a run may be continued with a later time limit (t_max), nothing else changed
+            if not describes(state["config"], self.config, TIME_LIMIT):
                 raise OutputDirError("checkpoint belongs to a different configuration")
+            results.write_json(self.out / "config.json", self.config.to_dict())
         self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
         self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
         self.stepper.t = getattr(self.case, "t_start", 0.0)
@@ -167,10 +168,24 @@ class Run:
             self.phase_index = state["phase_index"]
             self.phase_started = state["phase_started"]
             self.wall_before = state.get("wall_time", 0.0)
+            self._reopen_last_phase()
         if self.out is not None:
             self.history_file = results.HistoryWriter(self.out / "history.csv")
             if state is not None:
                 self.history_file.truncate_to(self.stepper.step)
+
+    def _reopen_last_phase(self):
+        """A finished run resumed with a later time limit: if its last phase ended at its old
+        ``t_end`` (not by its stop condition) and the new one lies further, continue it."""
+        phases = self.case.phases()
+        if self.phase_index < len(phases) or not self.stepper.history:
+            return
+        last, st = phases[-1], self.stepper
+        if st.t >= last.t_end * (1 - 1e-14) - 1e-14:
+            return
+        if last.stop is not None and last.stop(st.history[-1], st):
+            return
+        self.phase_index, self.phase_started = len(phases) - 1, True
 
     def execute(self) -> dict:
         phases = self.case.phases()

@@ -164,3 +164,30 @@ def test_sigkill_during_propagation_then_resume(tmp_path):
             assert a[k] == pytest.approx(v, abs=1e-10 * w_scale / released), k
         else:
             assert a[k] == pytest.approx(v, rel=1e-10), k
+
+
+@pytest.mark.slow
+def test_a_run_ended_by_t_max_resumes_with_a_later_one(tmp_path):
+    """A cutting run that ended at its time limit, resumed with a later ``t_max``, continues
+    from its last step (same history up to there, then further in time); a resume that changes
+    anything else is refused and leaves ``config.json`` as it was."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting import cutting_config
+    cfg = cutting_config(tau=0.0, quick=True)
+    short = cfg.replace(loading=cfg.loading.replace(t_max=0.3))
+    out = tmp_path / "run"
+    first = run(short, out, threads=1).summary
+    assert first["status"] == "ok" and not first["reached_a_stop"]
+    assert first["t_end"] == pytest.approx(0.3)
+    h1 = results.read_csv(out / "history.csv")
+    other = short.replace(loading=short.loading.replace(a_stop=15.0))
+    with pytest.raises(OutputDirError, match="different"):
+        run(other, out, resume=True, threads=1)
+    assert results.read_json(out / "config.json")["loading"]["t_max"] == 0.3
+    longer = cfg.replace(loading=cfg.loading.replace(t_max=0.6))
+    second = run(longer, out, resume=True, threads=1).summary
+    assert second["t_end"] == pytest.approx(0.6) and second["steps"] > first["steps"]
+    assert second["a_final"] > first["a_final"]
+    h2 = results.read_csv(out / "history.csv")
+    assert_rows_close(h2[:len(h1)], h1)
+    assert results.read_json(out / "config.json")["loading"]["t_max"] == 0.6
