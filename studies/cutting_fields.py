@@ -6,7 +6,7 @@ tau (Figs. 8, 9), for tau = 1 and several beta (Figs. 10, 11), and |udot|, psi_n
 P_neq/P_pre for beta = 50, tau = 0.1 and several lambda_pre (Figs. 14, 16).  The runs are the
 cases of the other cutting studies (shared through ``--cases``).
 
-    python studies/cutting_fields.py [--quick] [--out DIR] [--cases DIR]
+    python studies/cutting_fields.py [--quick] [--out DIR] [--cases DIR] [--collect]
 
 Writes ``DIR/fig8_9_tau.png``, ``DIR/fig10_11_beta.png``, ``DIR/fig14_16_prestretch.png`` and
 ``DIR/summary.json``; each case keeps its VTK snapshot in ``<cases>/<case>/fields/``.
@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import plots  # noqa: E402
-from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
+from ngvpf.study import (collect_cases, main_guard, run_cases, study_parser,  # noqa: E402
+                         write_study_summary)
 
 SETS = {
     "fig8_9_tau": ([(5.0, t, 2.0) for t in (0.1, 1.0, 3.0)], ("udot", "P_eq", "P_neq")),
@@ -40,6 +41,9 @@ QUICK_SETS = {
 def main(argv=None):
     p = study_parser("cutting_fields", __doc__.split("\n")[0])
     p.add_argument("--cases", type=Path, default=Path("results") / "cutting_cases")
+    p.add_argument("--collect", action="store_true",
+                   help="run nothing: plot the cases with a finished run in --cases that passed "
+                        "the snapshot (full or stopped early with --a-stop)")
     args = p.parse_args(argv)
     sets = QUICK_SETS if args.quick else SETS
     snap = 15.0 if args.quick else 50.0
@@ -48,17 +52,21 @@ def main(argv=None):
         cases = {case_name(b, t, lam, args.quick): cutting_config(lambda_pre=lam, beta=b, tau=t,
                                                                    quick=args.quick)
                  for b, t, lam in params}
-        run_cases(cases, args.cases, args)
+        if args.collect:
+            dirs = {n: Path(s["run_dir"]) for n, s in collect_cases(cases, args.cases).items()}
+        else:
+            run_cases(cases, args.cases, args)
+            dirs = {n: args.cases / n for n in cases}
         panels = []
         for (b, t, lam), name in zip(params, cases):
-            f = args.cases / name / "fields" / f"a{snap:g}.npz"
-            data = dict(np.load(f)) if f.exists() else None
+            f = dirs[name] / "fields" / f"a{snap:g}.npz" if name in dirs else None
+            data = dict(np.load(f)) if f is not None and f.exists() else None
             panels.append((f"beta={b:g}, tau={t:g}, lambda={lam:g}", data))
         args.out.mkdir(parents=True, exist_ok=True)
         plots.field_panels(panels, names, cases[next(iter(cases))].geometry.half_width,
                            args.out / f"{fig}.png")
-        out[fig] = [{"case": n, "snapshot": str(args.cases / n / "fields" / f"a{snap:g}.vtu")}
-                    for n in cases]
+        out[fig] = [{"case": n, "snapshot": str(dirs[n] / "fields" / f"a{snap:g}.vtu")
+                     if n in dirs else None} for n in cases]
     write_study_summary(args.out, {"study": "cutting_fields", "quick": args.quick, **out})
 
 

@@ -94,3 +94,21 @@ def test_a_run_that_reached_a_stop_does_not_depend_on_t_max(tmp_path):
     assert finished_same_run(tmp_path / "cut", old)
     # any other change is another run
     assert not finished_same_run(tmp_path / "reached", cutting_config(tau=0.3, quick=True))
+
+
+@pytest.mark.slow
+def test_cutting_fields_collects_a_shortened_run(tmp_path):
+    """``cutting_fields --collect`` plots the snapshot of a case run elsewhere and stopped early
+    (here the quick beta = 5, tau = 0.3 case run to a = 16, past the snapshot at a = 15), and
+    leaves a missing case (tau = 1) as an empty panel without running it."""
+    cases = tmp_path / "cases"
+    cmd = [sys.executable, str(ROOT / "studies" / "cutting.py"), "--quick", "--quiet",
+           "--tau", "0.3", "--a-stop", "16", "--out", str(cases / "lam2_beta5_tau0.3_a16")]
+    subprocess.run(cmd, check=True, cwd=ROOT, timeout=900)
+    s = run_study("cutting_fields", tmp_path / "fields", "--collect", "--cases", str(cases))
+    snaps = {r["case"]: r["snapshot"] for r in s["fig8_9_tau"]}
+    assert snaps["quick_lam2_beta5_tau1"] is None
+    assert snaps["quick_lam2_beta5_tau0.3"].endswith("lam2_beta5_tau0.3_a16/fields/a15.vtu")
+    assert Path(snaps["quick_lam2_beta5_tau0.3"]).exists()
+    assert (tmp_path / "fields" / "fig8_9_tau.png").stat().st_size > 10_000
+    assert not (cases / "quick_lam2_beta5_tau1").exists()
