@@ -585,6 +585,12 @@ class CuttingLoading(_Params):
         Viscous strain during the insertion of the cut: ``"frozen"`` (the paper: the cut is
         instantaneous on the viscous time scale) or ``"relaxed"`` (Cv = C: a cut inserted slowly
         enough for the material to relax; always used for tau = 0).
+    arrest_time, arrest_length : float
+        The crack counts as arrested, and the run ends, when its tip has advanced less than
+        ``arrest_length`` over the last ``max(arrest_time, 10 tau)`` of propagation (a pre-stretch
+        below the propagation threshold would otherwise step on to ``t_max``);
+        ``arrest_time = inf`` switches this off.  The summary then has ``arrested = true`` and
+        ``steady_speed = 0``.
     """
 
     lambda_pre: float = 2.0
@@ -595,9 +601,14 @@ class CuttingLoading(_Params):
     tip_level: float = 0.5
     snapshots: tuple = (50.0,)
     insert_viscous: str = "frozen"
+    arrest_time: float = 50.0
+    arrest_length: float = 0.01
 
     def __post_init__(self):
         o = "CuttingLoading"
+        _set(self, "arrest_time", check_real(o, "arrest_time", self.arrest_time, 0.0,
+                                             lo_open=True, allow_inf=True))
+        _set(self, "arrest_length", check_real(o, "arrest_length", self.arrest_length, 0.0))
         check_choice(o, "insert_viscous", self.insert_viscous, {"frozen", "relaxed"})
         if not isinstance(self.snapshots, (tuple, list)):
             raise ParameterError(f"{o}.snapshots must be a list of crack lengths, got "

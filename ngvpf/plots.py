@@ -197,8 +197,14 @@ def speed_vs_prestretch(rows, path):
         rs = sorted((r for r in rs if r["steady_speed"] is not None),
                     key=lambda r: r["lambda_pre"])
         lab = f"$\\beta$ = {beta:g}, $\\tau$ = {tau:g}"
-        ax.plot([r["lambda_pre"] for r in rs], [r["steady_speed"] for r in rs], "o-", label=lab)
-        bx.loglog([r["tearing_energy"] for r in rs], [r["steady_speed"] for r in rs], "o-",
+        line, = ax.plot([r["lambda_pre"] for r in rs], [r["steady_speed"] for r in rs], "o-",
+                        label=lab)
+        stopped = [r for r in rs if r.get("arrested")]          # speed 0: crack arrested
+        if stopped:
+            ax.plot([r["lambda_pre"] for r in stopped], [0.0] * len(stopped), "x", ms=10,
+                    color=line.get_color(), label="arrested")
+        run = [r for r in rs if r["steady_speed"] > 0 and r["tearing_energy"] is not None]
+        bx.loglog([r["tearing_energy"] for r in run], [r["steady_speed"] for r in run], "o-",
                   label=lab)
     ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("steady crack speed")
     bx.set_xlabel("tearing energy $\\Gamma$"), bx.set_ylabel("steady crack speed")

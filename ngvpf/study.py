@@ -44,7 +44,8 @@ def same_config(path: Path, config, free=()) -> bool:
 
 def finished_same_run(path: Path, config) -> bool:
     """``path`` holds a finished run (status ``ok``) of ``config``: the same configuration, or
-    one that differs only in ``t_max`` and ended at ``a_stop`` before either time limit."""
+    one that differs only in ``t_max`` and ended before either time limit (at ``a_stop``, or
+    with the crack arrested)."""
     f, c = path / "summary.json", path / "config.json"
     if not (f.exists() and c.exists()):
         return False
@@ -54,7 +55,8 @@ def finished_same_run(path: Path, config) -> bool:
     stored = results.read_json(c)
     if describes(stored, config):
         return True
-    return bool(s.get("reached_a_stop")) and describes(stored, config, TIME_LIMIT)
+    ended = s.get("reached_a_stop") or s.get("arrested")     # not by the time limit
+    return bool(ended) and describes(stored, config, TIME_LIMIT)
 
 
 def progress_printer(name: str, every: int = 50):

@@ -53,7 +53,8 @@ def main(argv=None):
                      **{k: s.get(k) for k in ("steady_speed", "tearing_energy",
                                               "tearing_energy_viscous", "tearing_energy_fracture",
                                               "tearing_energy_analytic", "energy_balance_error",
-                                              "wall_time_s", "steps", "a_final")},
+                                              "wall_time_s", "steps", "a_final",
+                                              "arrested")},
                      "steady_window": (s.get("phases") or {}).get("steady")})
     args.out.mkdir(parents=True, exist_ok=True)
     results.write_csv(args.out / "speed_prestretch.csv", rows)

@@ -145,3 +145,24 @@ def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
     assert rows[1]["dt"] == pytest.approx(0.02)
     assert [r["dt"] for r in rows[2:]] == [pytest.approx(0.04)] * (len(rows) - 2)
     assert len(rows) >= 5
+
+
+@pytest.mark.slow
+def test_an_arrested_crack_ends_the_run():
+    """Below the propagation threshold (quick specimen, lambda_pre = 1.3: Gamma = 2.8 against
+    a fracture energy of about 13 per unit length in the half domain) the crack does not run:
+    the run ends once the tip has moved less than ``arrest_length`` over ``arrest_time``,
+    well before ``t_max``, with ``arrested`` and a zero steady speed in its summary."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    from ngvpf.runner import run
+    cfg = cutting_config(lambda_pre=1.3, tau=0.0, quick=True)
+    cfg = cfg.replace(loading=cfg.loading.replace(arrest_time=4.0))
+    s = run(cfg, None, threads=1).summary
+    assert s["status"] == "ok" and s["arrested"] and not s["reached_a_stop"]
+    assert s["steady_speed"] == 0.0
+    assert 4.0 <= s["t_final"] < 4.5            # dt_max = 0.2: within one step of the window
+    assert s["a_final"] < cfg.geometry.crack_length + 0.5
+    with pytest.raises(ParameterError, match="arrest_time"):
+        CuttingLoading(arrest_time=0.0)

@@ -182,7 +182,7 @@ class CuttingCase:
         n1, n2 = ld.prestretch_steps, ld.insert_steps
 
         def tip_reached(row, st):
-            return row["a"] >= self.a_stop
+            return row["a"] >= self.a_stop or self.arrested(st.history)
 
         return [
             Phase("prestretch", "relaxed", t_end=-1.0, load=lambda t: up * min(t + 2.0, 1.0),
@@ -203,6 +203,24 @@ class CuttingCase:
             e = self.problem.model.energies_now()
             stepper.ledger.start(e["E_stored"], e["E_frac"])
 
+    def arrested(self, history) -> bool:
+        """The tip has advanced less than ``arrest_length`` over the last
+        ``max(arrest_time, 10 tau)`` of propagation (see :class:`~ngvpf.params.CuttingLoading`)."""
+        ld = self.config.loading
+        window = max(ld.arrest_time, 10.0 * self.config.material.tau)
+        if (not history or history[-1]["phase"] != "propagation" or not math.isfinite(window)
+                or history[-1]["t"] < window):
+            return False
+        t_then, a_now = history[-1]["t"] - window, history[-1]["a"]
+        a_then = a_now
+        for r in reversed(history):        # back to the window's start (or propagation's)
+            if r["phase"] != "propagation":
+                break
+            a_then = r["a"]
+            if r["t"] <= t_then:
+                break
+        return a_now - a_then < ld.arrest_length
+
     # -- results -----------------------------------------------------------------------------
     def propagation_rows(self, history):
         return [r for r in history if r["phase"] == "propagation"]
@@ -219,11 +237,16 @@ class CuttingCase:
                "t_final": rows[-1]["t"] if rows else 0.0,
                "a_stop": self.a_stop, "numerics": cutting_numerics(cfg)}
         out["reached_a_stop"] = bool(out["a_final"] >= self.a_stop)
+        out["arrested"] = bool(not out["reached_a_stop"] and self.arrested(stepper.history))
         led = stepper.ledger
         released = led.E0 - led.E
         out["energy_released"] = released
         out["energy_balance_residual"] = led.residual
         out["energy_balance_error"] = abs(led.residual) / released if released > 0 else math.nan
+        if out["arrested"]:
+            out.update(steady_speed=0.0, tearing_energy=None, tearing_energy_viscous=None,
+                       tearing_energy_fracture=None, phases=None)
+            return out
         if len(rows) < 4:
             return out
         t = np.array([r["t"] for r in rows])
