@@ -98,6 +98,23 @@ def rate_per_length(a, q, a0: float, a1: float) -> float:
     return float(np.polyfit(a[sel], q[sel], 1)[0])
 
 
+def release_drift(a, q, a0: float, a1: float) -> tuple[float, float, float]:
+    """``-dq/da`` over the first and the second half of ``[a0, a1]``, and their change
+    relative to the whole window's value: ``(G1, G2, (G2 - G1) / G)``.
+
+    A crack can run at a steady speed while the energy it releases per unit length is still
+    rising: material left behind the tip recovers viscously, and until the wake behind the tip
+    is longer than that recovery length, ``-dF/da`` stays below the far-field value of
+    eq. (25).  A drift of a few per cent says the window is too short (or too close to the
+    initial crack) for ``Gamma`` to be the steady one.
+    """
+    mid = 0.5 * (a0 + a1)
+    g1 = -rate_per_length(a, q, a0, mid)
+    g2 = -rate_per_length(a, q, mid, a1)
+    g = -rate_per_length(a, q, a0, a1)
+    return g1, g2, (g2 - g1) / g if g else math.nan
+
+
 def tearing_energy_analytic(lambda_pre: float, width: float, thickness: float = 1.0) -> float:
     """Eq. (25): ``Gamma = b w/2 (lambda^2 + lambda^-2 - 2)`` for the width ``b`` (use the
     half width for the half domain)."""

@@ -114,16 +114,25 @@ FIELD_LABELS = {"d": "d", "udot": "$|\\dot u|$", "P_eq": "$P_{eq}$", "P_neq": "$
                 "P": "$P$", "psi_neq_hat": "$\\hat\\Psi_{neq}$", "P_neq_hat": "$\\hat P_{neq}$"}
 
 
-def membrane_fields(data: dict, a: float, half_width: float, path, title: str = "",
-                    names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"), crop=(10.0, 25.0)):
-    """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
-    (the paper shows 10 x 25), the tip at 60 % of the height."""
+def _tip_window(data: dict, a: float, half_width: float, crop):
+    """The triangles of a snapshot that overlap the window ``crop = (width, height)`` at the
+    symmetry edge with the tip at 60 % of its height; returns ``(triangulation, x0, y0, h)``.
+    A triangle is kept when its bounding box meets the window, so that a coarse element
+    covering a corner with all its vertices outside still fills it."""
     import matplotlib.tri as mtri
     x, y, tri = data["x"], data["y"], data["tri"]
     w, h = crop
     x0, y0 = half_width - w, a - 0.6 * h
-    keep = np.any((x[tri] >= x0) & (y[tri] >= y0) & (y[tri] <= y0 + h), axis=1)
-    tr = mtri.Triangulation(x, y, tri[keep])
+    xt, yt = x[tri], y[tri]
+    keep = (xt.max(axis=1) >= x0) & (yt.max(axis=1) >= y0) & (yt.min(axis=1) <= y0 + h)
+    return mtri.Triangulation(x, y, tri[keep]), x0, y0, h
+
+
+def membrane_fields(data: dict, a: float, half_width: float, path, title: str = "",
+                    names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"), crop=(10.0, 25.0)):
+    """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
+    (the paper shows 10 x 25), the tip at 60 % of the height."""
+    tr, x0, y0, h = _tip_window(data, a, half_width, crop)
     names = [n for n in names if n in data]
     fig, axes = plt.subplots(1, len(names), figsize=(2.6 * len(names), 5))
     for ax, n in zip(np.atleast_1d(axes), names):
@@ -193,6 +202,7 @@ def speed_vs_prestretch(rows, path):
     if not groups:
         for r in rows:
             groups.setdefault((r["beta"], r["tau"]), []).append(r)
+    arrested_labelled = False
     for (beta, tau), rs in sorted(groups.items()):
         rs = sorted((r for r in rs if r["steady_speed"] is not None),
                     key=lambda r: r["lambda_pre"])
@@ -202,7 +212,9 @@ def speed_vs_prestretch(rows, path):
         stopped = [r for r in rs if r.get("arrested")]          # speed 0: crack arrested
         if stopped:
             ax.plot([r["lambda_pre"] for r in stopped], [0.0] * len(stopped), "x", ms=10,
-                    color=line.get_color(), label="arrested")
+                    color=line.get_color(),
+                    label="arrested" if not arrested_labelled else None)
+            arrested_labelled = True
         run = [r for r in rs if r["steady_speed"] > 0 and r["tearing_energy"] is not None]
         bx.loglog([r["tearing_energy"] for r in run], [r["steady_speed"] for r in run], "o-",
                   label=lab)
@@ -212,12 +224,18 @@ def speed_vs_prestretch(rows, path):
     _done(fig, path)
 
 
+#: Fig. 15 rings a Gamma whose release rate changes by more than this between the halves of
+#: its steady window (the wake still recovering; the converged cases drift by at most 2 %)
+DRIFT_MARK = 0.05
+
+
 def tearing_vs_prestretch(rows, path):
     """Fig. 15: Gamma, Gamma_v, Gamma_f vs lambda_pre with eq. (25) as asterisks."""
     fig, ax = plt.subplots(figsize=(6, 4))
     groups = {}
     for r in rows:
         groups.setdefault((r["beta"], r["tau"]), []).append(r)
+    ringed = False
     for ((beta, tau), rs), ls in zip(sorted(groups.items()), ("-", "--", ":")):
         rs = sorted((r for r in rs if r["tearing_energy"] is not None),
                     key=lambda r: r["lambda_pre"])
@@ -226,8 +244,15 @@ def tearing_vs_prestretch(rows, path):
                 label=f"$\\Gamma$, $\\beta$={beta:g}, $\\tau$={tau:g}")
         ax.plot(lam, [r["tearing_energy_viscous"] for r in rs], "C1" + ls, marker="s")
         ax.plot(lam, [r["tearing_energy_fracture"] for r in rs], "C2" + ls, marker="^")
-    lam = sorted({r["lambda_pre"] for r in rows})
-    ax.plot(lam, [20 * (l * l + l ** -2 - 2) for l in lam], "k*", ms=9, label="eq. (25)")
+        rising = [r for r in rs if abs(r.get("tearing_energy_drift") or 0.0) > DRIFT_MARK]
+        if rising:
+            ax.plot([r["lambda_pre"] for r in rising], [r["tearing_energy"] for r in rising],
+                    "o", ms=13, mfc="none", mec="r",
+                    label=None if ringed else f"$-dF/da$ drifts > {DRIFT_MARK:.0%} in the window")
+            ringed = True
+    analytic = {r["lambda_pre"]: r["tearing_energy_analytic"] for r in rows}
+    lam = sorted(analytic)
+    ax.plot(lam, [analytic[l] for l in lam], "k*", ms=9, label="eq. (25)")
     ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("tearing energy (half domain)")
     ax.legend(fontsize=7), ax.set_title("Fig. 15: $\\Gamma$, $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
     _done(fig, path)
@@ -235,7 +260,6 @@ def tearing_vs_prestretch(rows, path):
 
 def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
     """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip."""
-    import matplotlib.tri as mtri
     n = len(panels)
     fig, axes = plt.subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
     for i, (label, data) in enumerate(panels):
@@ -245,13 +269,8 @@ def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
                 ax.text(0.5, 0.5, "no snapshot", ha="center", transform=ax.transAxes)
                 ax.set_axis_off()
                 continue
-            a = float(data["a"])
-            w, h = crop
-            x0, y0 = half_width - w, a - 0.6 * h
-            tri = data["tri"]
-            x, y = data["x"], data["y"]
-            keep = np.any((x[tri] >= x0) & (y[tri] >= y0) & (y[tri] <= y0 + h), axis=1)
-            c = ax.tripcolor(mtri.Triangulation(x, y, tri[keep]), data[name], shading="gouraud")
+            tr, x0, y0, h = _tip_window(data, float(data["a"]), half_width, crop)
+            c = ax.tripcolor(tr, data[name], shading="gouraud")
             ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h), ax.set_aspect("equal")
             fig.colorbar(c, ax=ax, shrink=0.6)
             ax.set_title(f"{FIELD_LABELS.get(name, name)}\n{label}", fontsize=7)

@@ -57,7 +57,8 @@ def main(argv=None):
         rows.append({"case": name, "beta": cfg.material.beta, "tau": cfg.material.tau,
                      **{k: s.get(k) for k in ("steady_speed", "tearing_energy",
                                               "tearing_energy_viscous", "tearing_energy_fracture",
-                                              "tearing_energy_analytic", "energy_balance_error",
+                                              "tearing_energy_analytic", "tearing_energy_drift",
+                                              "energy_balance_error",
                                               "wall_time_s", "steps", "a_final")},
                      "steady_window": (s.get("phases") or {}).get("steady")})
     args.out.mkdir(parents=True, exist_ok=True)

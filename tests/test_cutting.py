@@ -40,6 +40,24 @@ def test_tearing_energy_analytic():
     # eq. (25) for the half domain (b/2 = 40): 20 (l^2 + l^-2 - 2); lambda = 2 -> 45
     assert measure.tearing_energy_analytic(2.0, 40.0) == pytest.approx(45.0)
 
+def test_release_drift_sees_a_wake_still_recovering():
+    """``F(a)`` whose release rate ``-dF/da = G - c exp(-(a - 10)/L)`` approaches ``G`` over
+    the recovery length ``L``: the drift over [30, 80] is the difference of the two halves'
+    mean rates; a linear ``F`` (steady release) has none."""
+    a = np.linspace(10, 90, 801)
+    G, c, L = 142.0, 116.0, 22.0
+    F = 5000.0 - G * a - c * L * np.exp(-(a - 10) / L)
+    g1, g2, drift = measure.release_drift(a, F, 30.0, 80.0)
+    mean = lambda lo, hi: G - c * L * (np.exp(-(lo - 10) / L) - np.exp(-(hi - 10) / L)) / (hi - lo)
+    # a least-squares slope of a smooth convex curve: its mean rate to well within 1 %
+    assert g1 == pytest.approx(mean(30, 55), rel=1e-2)
+    assert g2 == pytest.approx(mean(55, 80), rel=1e-2)
+    assert drift == pytest.approx((g2 - g1) / measure.rate_per_length(a, -F, 30, 80), rel=1e-12)
+    assert drift > 0.08                     # the (5, 1, lambda 3) cutting run has 0.11
+    g1, g2, drift = measure.release_drift(a, 5000.0 - G * a, 30.0, 80.0)
+    assert g1 == pytest.approx(G) and g2 == pytest.approx(G) and abs(drift) < 1e-12
+
+
 
 def test_cutting_input_checks():
     with pytest.raises(ParameterError, match=r"CuttingLoading.lambda_pre = 0.9 is out of range"):

@@ -26,3 +26,20 @@ def test_projection_of_a_quadrature_point_field(square_mesh):
     assert ngs.Integrate(g, square_mesh) == pytest.approx(m.integrate(cf), rel=1e-10)
     # evaluating the raw quadrature-point field elsewhere is meaningless (NaN here)
     assert not np.isfinite(cf(square_mesh(0.3, 0.4)))
+
+
+def test_tip_window_keeps_a_coarse_triangle_over_its_corner():
+    """The crop of the field panels: a triangle with all its vertices outside the window but
+    covering its top-left corner is drawn (it left a blank corner before); one wholly outside
+    is not."""
+    from ngvpf.plots import _tip_window
+    # window: x in [30, 40], y in [35, 60] (a = 50, crop 10 x 25, tip at 60 % of the height)
+    x = np.array([25.0, 32.0, 25.0, 20.0, 24.0, 20.0, 38.0, 40.0, 40.0])
+    y = np.array([55.0, 70.0, 70.0, 40.0, 40.0, 45.0, 50.0, 50.0, 52.0])
+    tri = np.array([[0, 1, 2],          # covers the corner (30, 60), no vertex inside
+                    [3, 4, 5],          # left of the window
+                    [6, 7, 8]])         # inside
+    data = {"x": x, "y": y, "tri": tri}
+    tr, x0, y0, h = _tip_window(data, 50.0, 40.0, (10.0, 25.0))
+    assert (x0, y0, h) == (30.0, 35.0, 25.0)
+    assert sorted(map(tuple, tr.triangles.tolist())) == [(0, 1, 2), (6, 7, 8)]

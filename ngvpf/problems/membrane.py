@@ -263,6 +263,7 @@ class CuttingCase:
         gam = -measure.rate_per_length(a, E, a0, a1)
         gam_v = measure.rate_per_length(a, Dv, a0, a1)
         gam_f = measure.rate_per_length(a, Df, a0, a1)
+        g1, g2, drift = measure.release_drift(a, E, a0, a1)
         out.update({
             "steady_speed": win["speed"], "steady_speed_spread": win["speed_spread"],
             "phases": {"acceleration": [g.crack_length, a0], "steady": [a0, a1],
@@ -270,6 +271,9 @@ class CuttingCase:
             "tearing_energy": gam, "tearing_energy_viscous": gam_v,
             "tearing_energy_fracture": gam_f,
             "tearing_energy_error": gam / out["tearing_energy_analytic"] - 1.0,
+            # -dF/da over the two halves of the steady window: a drift says the wake behind
+            # the tip is still recovering, and Gamma is not yet the steady-state value
+            "tearing_energy_halves": [g1, g2], "tearing_energy_drift": drift,
         })
         return out
 
