@@ -12,11 +12,13 @@ relative to the first one.  Each run has its own process, so that its peak memor
         [--a-stop A] [--t-max-paper T] [--quick] [--threads N] [--out DIR] [--cases DIR]
 
 The paper-faithful run at full size takes many hours; ``--t-max-paper T`` ends its propagation
-at time ``T`` and extrapolates its cost to the duration of the first configuration's
-propagation from the median step size and wall time per step (marked ``extrapolated``).
+at time ``T`` (``--a-stop A`` at a crack length), and a run stopped before a = 90 has its cost
+extrapolated along the crack from the last 30 % of its advance: steps per unit advance and
+median wall time per step (marked ``extrapolated``).
 
 ``--cases DIR`` reports finished runs found there (``DIR/<case>/summary.json`` with the same
-configuration) instead of running them again, e.g. the cases of the cutting studies; the
+configuration up to the crack length and time that ended it; the one that got furthest)
+instead of running them again, e.g. the cases of the cutting studies; the
 figures are those measured when the run was made.  Results go to ``DIR/bench_tau<T>.json``.
 A shared machine is noisy: repeat and quote medians.
 """
@@ -109,22 +111,26 @@ def propagation_rows(run_dir):
     return [r for r in results.read_csv(run_dir / "history.csv") if r["phase"] == "propagation"]
 
 
-def extrapolated_cost(rows, t_full):
-    """Propagation cost of a run stopped early, extrapolated to a propagation of duration
-    ``t_full``: the remaining time at the median step size and the median wall time per step
-    of the steps taken."""
-    dts = sorted(r["dt"] for r in rows)
-    walls = sorted(r["t_wall"] for r in rows)
-    med = lambda v: v[len(v) // 2]
-    t_done = rows[-1]["t"]
-    extra = max(t_full - t_done, 0.0) / med(dts)
+def extrapolated_cost(rows, a_end, tail=0.3):
+    """Propagation cost of a run stopped before its tip reached ``a_end``, extrapolated along
+    the crack: the remaining advance at the steps per unit advance and the median wall time per
+    step of the last ``tail`` of the advance made (the crack is faster there than at the start,
+    and in a fixed-step run the step is cut where Newton fails, so neither the step nor the
+    advance per step of the first steps is representative)."""
+    a = [r["a"] for r in rows]
+    a_from = a[-1] - tail * (a[-1] - a[0])
+    last = [r for r in rows if r["a"] >= a_from]
+    walls = sorted(r["t_wall"] for r in last)
+    median_wall = walls[len(walls) // 2]
+    per_length = len(last) / max(a[-1] - a_from, 1e-12)
+    extra = max(a_end - a[-1], 0.0) * per_length
     return {"steps": len(rows) + extra,
-            "t_wall": sum(r["t_wall"] for r in rows) + extra * med(walls),
-            "median_step_wall_s": med(walls), "from_steps": len(rows),
-            "from_crack": (rows[0]["a"], rows[-1]["a"]), "t_full": t_full}
+            "t_wall": sum(r["t_wall"] for r in rows) + extra * median_wall,
+            "median_step_wall_s": median_wall, "steps_per_length": per_length,
+            "from_steps": len(rows), "from_crack": (a[0], a[-1]), "a_full": a_end}
 
 
-def report(name, s, run_dir, t_full=None):
+def report(name, s, run_dir):
     perf = s.get("performance")
     if perf is None:       # a run made before the summary carried it: from its history
         perf = performance(results.read_csv(run_dir / "history.csv"))
@@ -146,8 +152,8 @@ def report(name, s, run_dir, t_full=None):
     if rows:
         row["propagation_t"] = rows[-1]["t"]
     a_end = A_RANGE[1]
-    if rows and rows[-1]["a"] < a_end - 1.0 and t_full is not None:
-        row["extrapolated"] = extrapolated_cost(rows, t_full)
+    if len(rows) > 3 and rows[-1]["a"] < a_end - 1.0:
+        row["extrapolated"] = extrapolated_cost(rows, a_end)
     print(f"{name:10s} dofs u {row['dofs_u']:7d} d {row['dofs_d']:6d} | steps {row['steps']:5d} "
           f"(propagation {prop['steps']}) | staggered/step {row['staggered_per_step']:.2f} "
           f"newton/step {row['newton_per_step']:.2f}\n"
@@ -159,10 +165,10 @@ def report(name, s, run_dir, t_full=None):
           f"memory {row['peak_memory_mb']:.0f} MB, steady speed {row['steady_speed']}")
     x = row["extrapolated"]
     if x is not None:
-        print(f"{'':10s} stopped at a = {x['from_crack'][1]:.2f}: extrapolated to the propagation "
-              f"of the default run (t = {x['t_full']:.2f}): {x['steps']:.0f} steps, "
-              f"{x['t_wall']:.0f} s (median {x['median_step_wall_s']:.1f} s per step over "
-              f"{x['from_steps']} steps)")
+        print(f"{'':10s} stopped at a = {x['from_crack'][1]:.2f}: extrapolated to a = "
+              f"{x['a_full']:g}: {x['steps']:.0f} steps, {x['t_wall']:.0f} s (over the last part "
+              f"of its advance: {x['steps_per_length']:.1f} steps per unit advance, median "
+              f"{x['median_step_wall_s']:.1f} s per step)")
     return row
 
 
@@ -202,22 +208,20 @@ def main(argv=None):
             ap.error(f"--configs: unknown configuration {name!r}; known: {', '.join(CONFIGS)}")
     for tau in (float(t) for t in a.taus.split(",")):
         rows = []
-        t_full = None
         for name in names:
             cfg = config_for(name, tau, a.a_stop, a.quick,
                              a.t_max_paper if name == "paper" else None)
             print(f"[{name}] {CONFIGS[name][0]}, tau = {tau:g}", flush=True)
-            # a finished run of exactly this configuration
-            found = finished_run(a.cases, cfg, free=()) if a.cases is not None else None
+            # the finished run of this configuration that got furthest, whatever crack length
+            # or time ended it (a shortened one is extrapolated)
+            found = finished_run(a.cases, cfg) if a.cases is not None else None
             if found is not None:
                 print(f"[{name}] reporting the finished run {found}")
                 s, run_dir = results.read_json(found / "summary.json"), found
             else:
                 run_dir = a.out / f"{name}_tau{tau:g}"
                 s = measure(cfg, run_dir, a.threads)
-            rows.append(report(name, s, run_dir, t_full))
-            if t_full is None and rows[-1]["extrapolated"] is None:
-                t_full = rows[-1]["propagation_t"]      # the first full run sets the duration
+            rows.append(report(name, s, run_dir))
         ref = REFERENCE_SPEEDS.get(tau)
         print(f"reference speed, tau = {tau:g}: "
               + ("not measured" if ref is None else f"{ref[0]} ({ref[1]})"))

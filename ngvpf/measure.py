@@ -98,6 +98,12 @@ def rate_per_length(a, q, a0: float, a1: float) -> float:
     return float(np.polyfit(a[sel], q[sel], 1)[0])
 
 
+#: |drift| of :func:`release_drift` above which a Gamma is not taken as the steady one: in the
+#: cutting runs whose Gamma matches eq. (25) to 0.9 % it is at most 2.1 %, in those that fall
+#: 4-26 % short (the wake still recovering) 5.4-12 %
+RELEASE_DRIFT_LIMIT = 0.05
+
+
 def release_drift(a, q, a0: float, a1: float) -> tuple[float, float, float]:
     """``-dq/da`` over the first and the second half of ``[a0, a1]``, and their change
     relative to the whole window's value: ``(G1, G2, (G2 - G1) / G)``.

@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import measure  # noqa: E402
 from .results import save_figure  # noqa: E402
 
 
@@ -224,11 +225,6 @@ def speed_vs_prestretch(rows, path):
     _done(fig, path)
 
 
-#: Fig. 15 rings a Gamma whose release rate changes by more than this between the halves of
-#: its steady window (the wake still recovering; the converged cases drift by at most 2 %)
-DRIFT_MARK = 0.05
-
-
 def tearing_vs_prestretch(rows, path):
     """Fig. 15: Gamma, Gamma_v, Gamma_f vs lambda_pre with eq. (25) as asterisks."""
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -244,11 +240,12 @@ def tearing_vs_prestretch(rows, path):
                 label=f"$\\Gamma$, $\\beta$={beta:g}, $\\tau$={tau:g}")
         ax.plot(lam, [r["tearing_energy_viscous"] for r in rs], "C1" + ls, marker="s")
         ax.plot(lam, [r["tearing_energy_fracture"] for r in rs], "C2" + ls, marker="^")
-        rising = [r for r in rs if abs(r.get("tearing_energy_drift") or 0.0) > DRIFT_MARK]
+        lim = measure.RELEASE_DRIFT_LIMIT
+        rising = [r for r in rs if abs(r.get("tearing_energy_drift") or 0.0) > lim]
         if rising:
             ax.plot([r["lambda_pre"] for r in rising], [r["tearing_energy"] for r in rising],
                     "o", ms=13, mfc="none", mec="r",
-                    label=None if ringed else f"$-dF/da$ drifts > {DRIFT_MARK:.0%} in the window")
+                    label=None if ringed else f"$-dF/da$ drifts > {lim:.0%} in the window")
             ringed = True
     analytic = {r["lambda_pre"]: r["tearing_energy_analytic"] for r in rows}
     lam = sorted(analytic)

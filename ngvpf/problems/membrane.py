@@ -274,6 +274,7 @@ class CuttingCase:
             # -dF/da over the two halves of the steady window: a drift says the wake behind
             # the tip is still recovering, and Gamma is not yet the steady-state value
             "tearing_energy_halves": [g1, g2], "tearing_energy_drift": drift,
+            "tearing_energy_steady": bool(abs(drift) <= measure.RELEASE_DRIFT_LIMIT),
         })
         return out
 
