@@ -13,8 +13,9 @@ relative to the first one.  Each run has its own process, so that its peak memor
 
 The paper-faithful run at full size takes many hours; ``--t-max-paper T`` ends its propagation
 at time ``T`` (``--a-stop A`` at a crack length), and a run stopped before a = 90 has its cost
-extrapolated along the crack from the last 30 % of its advance: steps per unit advance and
-median wall time per step (marked ``extrapolated``).
+extrapolated (marked ``extrapolated``): along the crack from the last 30 % of its advance
+(steps per unit advance, median wall time per step) once it has advanced 10, in time to the
+first full run's duration before that.
 
 ``--cases DIR`` reports finished runs found there (``DIR/<case>/summary.json`` with the same
 configuration up to the crack length and time that ended it; the one that got furthest)
@@ -63,12 +64,16 @@ CONFIGS = {
 
 
 #: the converged reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady
-#: speed, where it comes from); None where no finer run exists yet
+#: speed, where it comes from)
 REFERENCE_SPEEDS = {
     0.0: (4.374, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [27, 69] "
                  "(results/cutting_cases/lam2_beta5_tau0_h0.125); halving the step of the "
                  "default changed the speed by +1.0 %, so this reference is itself ~1 % low"),
-    0.1: None,
+    0.1: (2.385, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [29, 65] "
+                 "(results/cutting_cases/lam2_beta5_tau0.1_h0.125_a65); over the same window "
+                 "[31, 65] the default is 3.0 % below it: the band h 0.25 is not within 2 % "
+                 "here, and the h -> 0 limit lies 1-3 % above this reference (second or first "
+                 "order in h)"),
 }
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)
@@ -111,26 +116,46 @@ def propagation_rows(run_dir):
     return [r for r in results.read_csv(run_dir / "history.csv") if r["phase"] == "propagation"]
 
 
-def extrapolated_cost(rows, a_end, tail=0.3):
-    """Propagation cost of a run stopped before its tip reached ``a_end``, extrapolated along
-    the crack: the remaining advance at the steps per unit advance and the median wall time per
-    step of the last ``tail`` of the advance made (the crack is faster there than at the start,
-    and in a fixed-step run the step is cut where Newton fails, so neither the step nor the
-    advance per step of the first steps is representative)."""
+#: crack advance after which a shortened run is extrapolated along the crack (before it, the
+#: crack is still starting and its steps per unit advance say nothing about the rest)
+MIN_ADVANCE = 10.0
+
+
+def extrapolated_cost(rows, a_end, t_full=None, tail=0.3):
+    """Propagation cost of a run stopped before its tip reached ``a_end``.
+
+    Once the crack has advanced ``MIN_ADVANCE``: along the crack, the remaining advance at the
+    steps per unit advance and the median wall time per step of the last ``tail`` of the
+    advance made (the crack is faster there than at the start, and in a fixed-step run the
+    step is cut where Newton fails, so the first steps are not representative).  Before that
+    (a run stopped within its first steps): in time, the rest of the duration ``t_full`` of a
+    full run's propagation at the median step and median wall time per step.
+    """
     a = [r["a"] for r in rows]
-    a_from = a[-1] - tail * (a[-1] - a[0])
-    last = [r for r in rows if r["a"] >= a_from]
-    walls = sorted(r["t_wall"] for r in last)
-    median_wall = walls[len(walls) // 2]
-    per_length = len(last) / max(a[-1] - a_from, 1e-12)
-    extra = max(a_end - a[-1], 0.0) * per_length
-    return {"steps": len(rows) + extra,
-            "t_wall": sum(r["t_wall"] for r in rows) + extra * median_wall,
-            "median_step_wall_s": median_wall, "steps_per_length": per_length,
-            "from_steps": len(rows), "from_crack": (a[0], a[-1]), "a_full": a_end}
+    walls_all = sorted(r["t_wall"] for r in rows)
+    done = sum(r["t_wall"] for r in rows)
+    out = {"from_steps": len(rows), "from_crack": (a[0], a[-1]), "a_full": a_end}
+    if a[-1] - a[0] >= MIN_ADVANCE:
+        a_from = a[-1] - tail * (a[-1] - a[0])
+        last = [r for r in rows if r["a"] >= a_from]
+        walls = sorted(r["t_wall"] for r in last)
+        median_wall = walls[len(walls) // 2]
+        per_length = len(last) / max(a[-1] - a_from, 1e-12)
+        extra = max(a_end - a[-1], 0.0) * per_length
+        out.update(method="along the crack", steps_per_length=per_length)
+    elif t_full is not None:
+        dts = sorted(r["dt"] for r in rows)
+        median_wall = walls_all[len(walls_all) // 2]
+        extra = max(t_full - rows[-1]["t"], 0.0) / dts[len(dts) // 2]
+        out.update(method="in time", t_full=t_full)
+    else:
+        return None
+    out.update(steps=len(rows) + extra, t_wall=done + extra * median_wall,
+               median_step_wall_s=median_wall)
+    return out
 
 
-def report(name, s, run_dir):
+def report(name, s, run_dir, t_full=None):
     perf = s.get("performance")
     if perf is None:       # a run made before the summary carried it: from its history
         perf = performance(results.read_csv(run_dir / "history.csv"))
@@ -153,7 +178,7 @@ def report(name, s, run_dir):
         row["propagation_t"] = rows[-1]["t"]
     a_end = A_RANGE[1]
     if len(rows) > 3 and rows[-1]["a"] < a_end - 1.0:
-        row["extrapolated"] = extrapolated_cost(rows, a_end)
+        row["extrapolated"] = extrapolated_cost(rows, a_end, t_full)
     print(f"{name:10s} dofs u {row['dofs_u']:7d} d {row['dofs_d']:6d} | steps {row['steps']:5d} "
           f"(propagation {prop['steps']}) | staggered/step {row['staggered_per_step']:.2f} "
           f"newton/step {row['newton_per_step']:.2f}\n"
@@ -165,10 +190,12 @@ def report(name, s, run_dir):
           f"memory {row['peak_memory_mb']:.0f} MB, steady speed {row['steady_speed']}")
     x = row["extrapolated"]
     if x is not None:
+        how = (f"{x['steps_per_length']:.1f} steps per unit advance over the last part of it"
+               if x["method"] == "along the crack" else
+               f"the median step to the full run's duration t = {x['t_full']:.2f}")
         print(f"{'':10s} stopped at a = {x['from_crack'][1]:.2f}: extrapolated to a = "
-              f"{x['a_full']:g}: {x['steps']:.0f} steps, {x['t_wall']:.0f} s (over the last part "
-              f"of its advance: {x['steps_per_length']:.1f} steps per unit advance, median "
-              f"{x['median_step_wall_s']:.1f} s per step)")
+              f"{x['a_full']:g} {x['method']}: {x['steps']:.0f} steps, {x['t_wall']:.0f} s "
+              f"({how}; median {x['median_step_wall_s']:.1f} s per step)")
     return row
 
 
@@ -208,6 +235,7 @@ def main(argv=None):
             ap.error(f"--configs: unknown configuration {name!r}; known: {', '.join(CONFIGS)}")
     for tau in (float(t) for t in a.taus.split(",")):
         rows = []
+        t_full = None
         for name in names:
             cfg = config_for(name, tau, a.a_stop, a.quick,
                              a.t_max_paper if name == "paper" else None)
@@ -221,7 +249,9 @@ def main(argv=None):
             else:
                 run_dir = a.out / f"{name}_tau{tau:g}"
                 s = measure(cfg, run_dir, a.threads)
-            rows.append(report(name, s, run_dir))
+            rows.append(report(name, s, run_dir, t_full))
+            if t_full is None and rows[-1]["extrapolated"] is None:
+                t_full = rows[-1]["propagation_t"]      # the first full run sets the duration
         ref = REFERENCE_SPEEDS.get(tau)
         print(f"reference speed, tau = {tau:g}: "
               + ("not measured" if ref is None else f"{ref[0]} ({ref[1]})"))
