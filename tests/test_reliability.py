@@ -72,12 +72,21 @@ def test_solver_failure_ends_with_failed_summary_and_checkpoint(tmp_path):
 
 
 def test_two_identical_runs_give_identical_summaries(tmp_path):
-    a = run(relax_cfg(), tmp_path / "a").summary
-    b = run(relax_cfg(), tmp_path / "b").summary
+    """Single-threaded, a run is reproducible bit for bit.  With NGSolve's task manager the
+    parallel assembly sums in a varying order, so two-thread runs agree to round-off only (a
+    CI run measured a relative difference of 6e-15 in the final stress); 1e-10 bounds that
+    with room for its growth over the run's steps, and still fails on any real difference."""
+    a = run(relax_cfg(), tmp_path / "a", threads=1).summary
+    b = run(relax_cfg(), tmp_path / "b", threads=1).summary
+    c = run(relax_cfg(), tmp_path / "c", threads=2).summary
     for k in a:
         if k in MACHINE_KEYS:
             continue
         assert a[k] == b[k], k
+        if isinstance(a[k], float):
+            assert c[k] == pytest.approx(a[k], rel=1e-10, abs=1e-300), k
+        else:
+            assert c[k] == a[k], k
 
 
 def test_output_directory_guards(tmp_path):
