@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ngvpf import measure, plots, results  # noqa: E402
+from ngvpf import plots, results  # noqa: E402
 from ngvpf.params import (CuttingLoading, CuttingRun, Discretisation, Material,  # noqa: E402
                           MembraneGeometry, Solver)
 from ngvpf.runner import run  # noqa: E402
@@ -111,10 +111,10 @@ def main(argv=None):
     print(f"steady speed {s.get('steady_speed')}, tearing energy {s.get('tearing_energy')} "
           f"(analytic {s['tearing_energy_analytic']:.4g}), {s['steps']} steps, "
           f"{s['wall_time_s']:.0f} s -> {args.out}")
-    drift = s.get("tearing_energy_drift")
-    if drift is not None and abs(drift) > measure.RELEASE_DRIFT_LIMIT:
-        print(f"note: -dF/da changes by {100 * drift:+.1f} % between the halves of the steady "
-              f"window, so the tearing energy is not yet the steady one: the wake behind the tip "
+    if s.get("tearing_energy_steady") is False:
+        print(f"note: -dF/da changes by {100 * s['tearing_energy_drift']:+.1f} % between the "
+              f"halves of the steady window, so the tearing energy is not yet the steady one: "
+              f"the wake behind the tip "
               f"is still recovering (its length is about v tau (1 + beta) = "
               f"{s['steady_speed'] * s['tau'] * (1 + s['beta']):.3g}; see the README)")
 
