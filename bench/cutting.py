@@ -131,22 +131,20 @@ def extrapolated_cost(rows, a_end, t_full=None, tail=0.3):
     (a run stopped within its first steps): in time, the rest of the duration ``t_full`` of a
     full run's propagation at the median step and median wall time per step.
     """
+    med = lambda v: sorted(v)[len(v) // 2]
     a = [r["a"] for r in rows]
-    walls_all = sorted(r["t_wall"] for r in rows)
     done = sum(r["t_wall"] for r in rows)
     out = {"from_steps": len(rows), "from_crack": (a[0], a[-1]), "a_full": a_end}
     if a[-1] - a[0] >= MIN_ADVANCE:
         a_from = a[-1] - tail * (a[-1] - a[0])
         last = [r for r in rows if r["a"] >= a_from]
-        walls = sorted(r["t_wall"] for r in last)
-        median_wall = walls[len(walls) // 2]
+        median_wall = med([r["t_wall"] for r in last])
         per_length = len(last) / max(a[-1] - a_from, 1e-12)
         extra = max(a_end - a[-1], 0.0) * per_length
         out.update(method="along the crack", steps_per_length=per_length)
     elif t_full is not None:
-        dts = sorted(r["dt"] for r in rows)
-        median_wall = walls_all[len(walls_all) // 2]
-        extra = max(t_full - rows[-1]["t"], 0.0) / dts[len(dts) // 2]
+        median_wall = med([r["t_wall"] for r in rows])
+        extra = max(t_full - rows[-1]["t"], 0.0) / med([r["dt"] for r in rows])
         out.update(method="in time", t_full=t_full)
     else:
         return None

@@ -240,8 +240,8 @@ def tearing_vs_prestretch(rows, path):
                 label=f"$\\Gamma$, $\\beta$={beta:g}, $\\tau$={tau:g}")
         ax.plot(lam, [r["tearing_energy_viscous"] for r in rs], "C1" + ls, marker="s")
         ax.plot(lam, [r["tearing_energy_fracture"] for r in rs], "C2" + ls, marker="^")
-        lim = measure.RELEASE_DRIFT_LIMIT
-        rising = [r for r in rs if abs(r.get("tearing_energy_drift") or 0.0) > lim]
+        lim = measure.RELEASE_DRIFT_LIMIT        # the summaries' tearing_energy_steady
+        rising = [r for r in rs if r.get("tearing_energy_steady") is False]
         if rising:
             ax.plot([r["lambda_pre"] for r in rising], [r["tearing_energy"] for r in rising],
                     "o", ms=13, mfc="none", mec="r",

@@ -53,6 +53,7 @@ def main(argv=None):
                      **{k: s.get(k) for k in ("steady_speed", "tearing_energy",
                                               "tearing_energy_viscous", "tearing_energy_fracture",
                                               "tearing_energy_analytic", "tearing_energy_drift",
+                                              "tearing_energy_steady",
                                               "energy_balance_error",
                                               "wall_time_s", "steps", "a_final",
                                               "arrested")},
