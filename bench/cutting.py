@@ -1,5 +1,6 @@
-"""Benchmark of the cutting run: the default configuration beside the paper's resolution and
-the paper-faithful configuration (its Appendix), on the elastic and the viscous case.
+"""Benchmark of the cutting run: the default configuration beside a finer band, the paper's
+resolution and the paper-faithful configuration (its Appendix), on the elastic and the viscous
+case (:data:`CONFIGS`).
 
 For each case (``--taus``, default 0 and 0.1: lambda_pre = 2, chi = 15, beta = 5) and each
 configuration it prints dofs, steps, staggered and Newton iterations per step, the wall time
@@ -55,6 +56,8 @@ PAPER_FAITHFUL = {"band_h": 0.1, "dt": PAPER_DT, "scheme": "staggered", "time_sc
 #: name -> (description, changes of cutting_config)
 CONFIGS = {
     "default": ("default: P1, band h 0.25, coupled, BDF2, adaptive dt", {}),
+    "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
+             {"band_h": 0.177}),
     "paper_res": ("paper's resolution: P1, band h 0.1, coupled, BDF2, adaptive dt",
                   {"band_h": 0.1}),
     "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
@@ -68,12 +71,13 @@ CONFIGS = {
 REFERENCE_SPEEDS = {
     0.0: (4.374, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [27, 69] "
                  "(results/cutting_cases/lam2_beta5_tau0_h0.125); halving the step of the "
-                 "default changed the speed by +1.0 %, so this reference is itself ~1 % low"),
+                 "default changed the speed by +1.0 %; the band sequence is not monotone "
+                 "(over a in [31, 65]: 4.326, 4.488, 4.375 at band h 0.25, 0.177, 0.125), so "
+                 "this reference is uncertain by about 2 %"),
     0.1: (2.385, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [29, 65] "
                  "(results/cutting_cases/lam2_beta5_tau0.1_h0.125_a65); over the same window "
-                 "[31, 65] the default is 3.0 % below it: the band h 0.25 is not within 2 % "
-                 "here, and the h -> 0 limit lies 1-3 % above this reference (second or first "
-                 "order in h)"),
+                 "[31, 65]: 2.3116, 2.3863, 2.3818 at band h 0.25, 0.177, 0.125, so the band "
+                 "sequence has settled below 0.177 and the default (0.25) is 2.9 % slow"),
 }
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)

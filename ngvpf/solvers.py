@@ -102,10 +102,12 @@ class EnergyNewton:
             raise SolverError("non-finite energy", "at the Newton start point")
         assembled = 0
         dec = math.inf
+        r_at_u = False                # r already holds the gradient at u (end of an iteration)
         while True:
             t0 = time.perf_counter()
             form.AssembleLinearization(u)
-            form.Apply(u, r)
+            if not r_at_u:
+                form.Apply(u, r)
             self.timers.assembly += time.perf_counter() - t0
             assembled += 1
             self._factorise()
@@ -151,6 +153,7 @@ class EnergyNewton:
             # converged already?  The decrement with the Hessian just factorised is a sharp
             # estimate near the solution and saves the assembly of a final check.
             form.Apply(u, r)
+            r_at_u = True
             self.timers.assembly += time.perf_counter() - t0
             t0 = time.perf_counter()
             w.data = self.inv * r
@@ -403,10 +406,12 @@ class ProjectedNewton:
         if not math.isfinite(energy):
             raise SolverError("non-finite energy", "at the coupled Newton start point")
         dec = math.inf
+        r_at_x = False                # r already holds the gradient at x (end of an iteration)
         for it in range(1, self.maxit + 1):
             t0 = time.perf_counter()
             form.AssembleLinearization(x)
-            form.Apply(x, r)
+            if not r_at_x:
+                form.Apply(x, r)
             self.timers.assembly += time.perf_counter() - t0
             xa = x.FV().NumPy()
             d, rd = xa[sl].copy(), r.FV().NumPy()[sl].copy()
@@ -444,6 +449,7 @@ class ProjectedNewton:
             # the step's free set (valid if the bounds active there are the same), the decrement
             # is a sharp estimate near the solution and saves the assembly of a final check.
             form.Apply(x, r)
+            r_at_x = True             # (the chord steps below keep r and x together)
             self.timers.assembly += time.perf_counter() - t0
             xa, ra = x.FV().NumPy(), r.FV().NumPy()
             dn, rdn = xa[sl], ra[sl]

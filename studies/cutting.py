@@ -117,6 +117,9 @@ def main(argv=None):
               f"the wake behind the tip "
               f"is still recovering (its length is about v tau (1 + beta) = "
               f"{s['steady_speed'] * s['tau'] * (1 + s['beta']):.3g}; see the README)")
+    band = s.get("numerics", {}).get("viscous_band")
+    if band is not None and not band["within_2_percent"]:
+        print(f"note: {band['note']}; --band-h 0.177 for a speed within 2 %")
 
 
 if __name__ == "__main__":

@@ -42,3 +42,25 @@ def test_chord_steps_save_assemblies_not_accuracy():
     du = np.max(np.abs(m0.u.vec.FV().NumPy() - m3.u.vec.FV().NumPy()))
     assert dd < 1e-6 and du < 1e-6
     assert np.max(m3.d.vec.FV().NumPy()[m3.free_d]) > 0.01     # the step did grow damage
+
+
+def test_one_gradient_per_iteration():
+    """The gradient at the end of an iteration is the one the next iteration starts from: each
+    Newton iteration evaluates it once (plus the start point), not twice."""
+    from ngvpf.forms import SplitEnergyForm
+
+    calls = {"apply": 0}
+    original = SplitEnergyForm.Apply
+
+    def counting(self, x, r):
+        calls["apply"] += 1
+        return original(self, x, r)
+
+    SplitEnergyForm.Apply = counting
+    try:
+        m, c, info = _one_step(0)
+    finally:
+        SplitEnergyForm.Apply = original
+    assert info.newton >= 3                      # the step needs several iterations
+    # (two per iteration before: 2 x 3 - 1 = 5 at least for three iterations)
+    assert calls["apply"] <= info.newton + 1

@@ -130,6 +130,12 @@ def test_summary_names_non_converged_numerics():
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
     assert not n["converged_settings"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
+    # the viscous case needs a finer band than the elastic sequence says
+    assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
+    v = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
+    assert not v["within_2_percent"] and v["offset_measured"] == pytest.approx(-0.029, abs=1e-3)
+    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177))["viscous_band"]
+    assert v["within_2_percent"] and abs(v["offset_measured"]) < 0.002
 
 
 @pytest.mark.slow

@@ -121,6 +121,16 @@ MEASURED_SPEED_OFFSETS = {
 }
 
 
+#: The band size in the viscous case of Section 5.3 (lambda_pre 2, chi 15, beta 5, tau 0.1,
+#: BDF2 dd 0.1), measured against band h 0.125 over the same window a in [31, 65] (2.3818;
+#: results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean speed.
+#: The elastic sequence (MEASURED_SPEED_OFFSETS) is within 1 % at 0.25; this case is not: the
+#: viscous zone at the tip, about v tau = 0.23 long, is one element of the default band.
+VISCOUS_BAND_OFFSETS = {0.25: 2.3116 / 2.3818 - 1.0, 0.177: 2.3863 / 2.3818 - 1.0}
+#: the largest band size measured within 2 % in that viscous case
+VISCOUS_BAND_H = 0.177
+
+
 def cutting_numerics(config) -> dict:
     """Whether a cutting configuration uses the converged numerics, in what it differs and,
     where measured (elastic case), how far its steady speed is from the converged one."""
@@ -138,6 +148,19 @@ def cutting_numerics(config) -> dict:
         differs.append(f"dd_target = {s.dd_target:g} > {CONVERGED_CUTTING['dd_target']:g}")
     out = {"converged_settings": not differs, "differs_in": differs,
            "reference": dict(CONVERGED_CUTTING)}
+    tau = config.material.tau
+    if tau > 0.0 and not math.isinf(tau):
+        off = VISCOUS_BAND_OFFSETS.get(g.band_h)
+        coarse = g.band_h > VISCOUS_BAND_H + 1e-12
+        out["viscous_band"] = {
+            "band_h": g.band_h, "offset_measured": off, "within_2_percent": not coarse,
+            "note": (f"band h {g.band_h:g} > {VISCOUS_BAND_H:g}: in the measured viscous case "
+                     f"(beta 5, tau 0.1) band h 0.25 is "
+                     f"{100 * VISCOUS_BAND_OFFSETS[0.25]:+.1f} % and band h 0.177 "
+                     f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from band h 0.125; the "
+                     f"converged settings above come from the elastic case" if coarse else
+                     f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: within 0.2 % of band h 0.125 "
+                     f"in the measured viscous case (beta 5, tau 0.1)")}
     if differs:
         key = (g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
