@@ -106,9 +106,10 @@ class MembraneProblem(LoadedProblem):
 # relaxed-sample cutting (Section 5.2)
 # ---------------------------------------------------------------------------------------------
 #: The converged numerics of the cutting runs (``studies/cutting_convergence.py``, elastic case
-#: lambda_pre = 2, chi = 15): halving the band size or the damage change per step from these
-#: changes the steady speed by about 1 % (README, "Convergence").  Finer settings count as
-#: converged too.
+#: lambda_pre = 2, chi = 15): halving the damage change per step from these changes the steady
+#: speed by about 1 % (README, "Convergence").  Finer settings count as converged too.  The
+#: band size is not converged: bands 0.25, 0.22, 0.2, 0.177, 0.125 gave 4.326, 3.738, 4.212,
+#: 4.488, 4.375 over a in [31, 65], following the fracture energy laid down per unit length.
 CONVERGED_CUTTING = {"band_h": 0.25, "time_scheme": "bdf2", "dd_target": 0.1}
 
 #: Steady speed of the elastic case at other settings, measured, relative to the converged
@@ -124,8 +125,9 @@ MEASURED_SPEED_OFFSETS = {
 #: The band size in the viscous case of Section 5.3 (lambda_pre 2, chi 15, beta 5, tau 0.1,
 #: BDF2 dd 0.1), measured against band h 0.125 over the same window a in [31, 65] (2.3818;
 #: results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean speed.
-#: The elastic sequence (MEASURED_SPEED_OFFSETS) is within 1 % at 0.25; this case is not: the
-#: viscous zone at the tip, about v tau = 0.23 long, is one element of the default band.
+#: Unlike the elastic band sequence (which scatters, see CONVERGED_CUTTING) it settles from
+#: 0.177 on; the default 0.25 is 2.9 % slow: the viscous zone at the tip, about v tau = 0.23
+#: long, is one element of the default band.
 VISCOUS_BAND_OFFSETS = {0.25: 2.3116 / 2.3818 - 1.0, 0.177: 2.3863 / 2.3818 - 1.0}
 #: the largest band size measured within 2 % in that viscous case
 VISCOUS_BAND_H = 0.177
@@ -158,9 +160,9 @@ def cutting_numerics(config) -> dict:
                      f"(beta 5, tau 0.1) band h 0.25 is "
                      f"{100 * VISCOUS_BAND_OFFSETS[0.25]:+.1f} % and band h 0.177 "
                      f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from band h 0.125; the "
-                     f"converged settings above come from the elastic case" if coarse else
-                     f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: within 0.2 % of band h 0.125 "
-                     f"in the measured viscous case (beta 5, tau 0.1)")}
+                     f"converged_settings flag comes from the elastic case" if coarse else
+                     f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: in the measured viscous case "
+                     f"(beta 5, tau 0.1) band h 0.177 and 0.125 agree within 0.2 %")}
     if differs:
         key = (g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
