@@ -119,7 +119,7 @@ def main(argv=None):
               f"{s['steady_speed'] * s['tau'] * (1 + s['beta']):.3g}; see the README)")
     band = s.get("numerics", {}).get("viscous_band")
     if band is not None and not band["within_2_percent"]:
-        print(f"note: {band['note']}; --band-h 0.177 for a speed within 2 %")
+        print(f"note: {band['note']}")
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ def test_chord_steps_save_assemblies_not_accuracy():
     assert np.max(m3.d.vec.FV().NumPy()[m3.free_d]) > 0.01     # the step did grow damage
 
 
-def test_one_gradient_per_iteration():
+def test_one_gradient_per_iteration(monkeypatch):
     """The gradient at the end of an iteration is the one the next iteration starts from: each
     Newton iteration evaluates it once (plus the start point), not twice."""
     from ngvpf.forms import SplitEnergyForm
@@ -56,11 +56,8 @@ def test_one_gradient_per_iteration():
         calls["apply"] += 1
         return original(self, x, r)
 
-    SplitEnergyForm.Apply = counting
-    try:
-        m, c, info = _one_step(0)
-    finally:
-        SplitEnergyForm.Apply = original
+    monkeypatch.setattr(SplitEnergyForm, "Apply", counting)
+    m, c, info = _one_step(0)
     assert info.newton >= 3                      # the step needs several iterations
-    # (two per iteration before: 2 x 3 - 1 = 5 at least for three iterations)
+    # (two per iteration before: 6 for these three iterations)
     assert calls["apply"] <= info.newton + 1

@@ -160,7 +160,8 @@ def cutting_numerics(config) -> dict:
                      f"(beta 5, tau 0.1) band h 0.25 is "
                      f"{100 * VISCOUS_BAND_OFFSETS[0.25]:+.1f} % and band h 0.177 "
                      f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from band h 0.125; the "
-                     f"converged_settings flag comes from the elastic case" if coarse else
+                     f"converged_settings flag comes from the elastic case; --band-h "
+                     f"{VISCOUS_BAND_H:g} for a speed within 2 %" if coarse else
                      f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: in the measured viscous case "
                      f"(beta 5, tau 0.1) band h 0.177 and 0.125 agree within 0.2 %")}
     if differs:
