@@ -6,8 +6,8 @@ For each case (``--taus``, default 0 and 0.1: lambda_pre = 2, chi = 15, beta = 5
 configuration it prints dofs, steps, staggered and Newton iterations per step, the wall time
 per step split into assembly, factorisation and solves, Cv update and damage step (propagation
 phase), the total wall time, the peak memory and the steady speed with its error against the
-converged reference (:data:`REFERENCE_SPEEDS`), then every configuration's cost and error
-relative to the first one.  Each run has its own process, so that its peak memory is its own.
+reference (:data:`REFERENCE_SPEEDS`: the extrapolated mesh limit in the elastic case), then
+every configuration's cost and error relative to the first one.  Each run has its own process, so that its peak memory is its own.
 
     OPENBLAS_NUM_THREADS=1 python bench/cutting.py [--taus 0,0.1] [--configs default,paper]
         [--a-stop A] [--t-max-paper T] [--quick] [--threads N] [--out DIR] [--cases DIR]
@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT / "studies"))
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import results  # noqa: E402
+from ngvpf.problems.membrane import elastic_mesh_limit  # noqa: E402
 from ngvpf.runner import performance  # noqa: E402
 from ngvpf.study import finished_run  # noqa: E402
 
@@ -58,6 +59,8 @@ CONFIGS = {
     "default": ("default: P1, band h 0.25, coupled, BDF2, adaptive dt", {}),
     "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
              {"band_h": 0.177}),
+    "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "
+                   "coupled, BDF2, adaptive dt", {"band_mesh": "structured"}),
     "paper_res": ("paper's resolution: P1, band h 0.1, coupled, BDF2, adaptive dt",
                   {"band_h": 0.1}),
     "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
@@ -66,18 +69,24 @@ CONFIGS = {
 }
 
 
-#: the converged reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady
-#: speed, where it comes from)
+def _elastic_reference():
+    lim = elastic_mesh_limit()
+    return (lim["limit"],
+            f"h -> 0 limit of the structured band with alternating diagonals, h 0.25/0.177/0.125 "
+            f"(BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
+            f"ELASTIC_BAND_SPEEDS), observed order {lim['order']:.1f}; netgen's bands are "
+            f"11-15 % below it at every size measured")
+
+
+#: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,
+#: where it comes from)
 REFERENCE_SPEEDS = {
-    0.0: (4.374, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [27, 69] "
-                 "(results/cutting_cases/lam2_beta5_tau0_h0.125); halving the step of the "
-                 "default changed the speed by +1.0 %; the band sequence is not monotone "
-                 "(over a in [31, 65]: 4.326, 4.488, 4.375 at band h 0.25, 0.177, 0.125), so "
-                 "this reference is uncertain by about 2 %"),
-    0.1: (2.385, "band h 0.125 (the mesh halved), BDF2 dd 0.1, steady window a in [29, 65] "
+    0.0: _elastic_reference(),
+    0.1: (2.385, "netgen's band h 0.125, BDF2 dd 0.1, steady window a in [29, 65] "
                  "(results/cutting_cases/lam2_beta5_tau0.1_h0.125_a65); over the same window "
-                 "[31, 65]: 2.3116, 2.3863, 2.3818 at band h 0.25, 0.177, 0.125, so the band "
-                 "sequence has settled below 0.177 and the default (0.25) is 2.9 % slow"),
+                 "[31, 65]: 2.3116, 2.3863, 2.3818 at band h 0.25, 0.177, 0.125; the structured "
+                 "band (alternating diagonals) at h 0.25 gives 2.3235; not shown to be the mesh "
+                 "limit (the elastic netgen bands are 11-15 % below theirs)"),
 }
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)

@@ -4,7 +4,8 @@
   forms, graded geometrically to ``h_coarse`` towards the ends, with nodes on the edges of the
   weak spot so that its modulus jump sits on element boundaries;
 * the membrane (half pure-shear specimen): a coarse rectangle glued to a refined vertical band
-  along the symmetry edge, see :func:`membrane_mesh`; cached on disk.
+  along the symmetry edge, the band meshed by netgen or structured, see
+  :func:`membrane_mesh`; cached on disk.
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import ngsolve as ngs
-from netgen.meshing import Element0D, Element1D, Mesh as NGMesh, MeshPoint, Pnt
+from netgen.meshing import Element0D, Element1D, Element2D, Mesh as NGMesh, MeshPoint, Pnt
 
 
 def _graded(x0: float, x1: float, h0: float, h1: float, grading: float) -> np.ndarray:
@@ -99,6 +100,108 @@ def _generate_membrane(geom):
     return OCCGeometry(shape, dim=2).GenerateMesh(maxh=geom.coarse_h, grading=geom.grading)
 
 
+def _cells(length: float, h: float) -> int:
+    """The number of equal cells of size at most ``h`` that divide ``length``."""
+    return max(1, int(np.ceil(length / h - 1e-9)))
+
+
+def structured_band_nodes(geom):
+    """Column and row coordinates of the structured band of a membrane.
+
+    Columns: ``half_width - band_width .. half_width`` in ``ceil(band_width/band_h)`` equal
+    cells; rows: ``0 .. crack_length`` and ``crack_length .. height``, each in equal cells of
+    size at most ``band_h`` (so the crack tip ``crack_length`` is a row).
+    """
+    W, H, bw, a0, h = geom.half_width, geom.height, geom.band_width, geom.crack_length, geom.band_h
+    xs = np.linspace(W - bw, W, _cells(bw, h) + 1)
+    ys = np.concatenate([np.linspace(0.0, a0, _cells(a0, h) + 1),
+                         np.linspace(a0, H, _cells(H - a0, h) + 1)[1:]])
+    return xs, ys
+
+
+def _generate_membrane_structured(geom):
+    """The membrane with a structured band: netgen meshes the coarse part, whose edge along the
+    band is a chain of straight edges through the band's row nodes (so netgen puts its nodes
+    exactly there and nowhere else); the band's squares, cut by the diagonal
+    ``geom.band_diagonal``, are added through the same nodes."""
+    from netgen.occ import OCCGeometry, WorkPlane
+    W, H, a0 = geom.half_width, geom.height, geom.crack_length
+    xs, ys = structured_band_nodes(geom)
+    xi, eps = xs[0], 1e-4 * max(W, H)
+    wp = WorkPlane().MoveTo(0.0, 0.0).LineTo(xi, 0.0)
+    for y in ys[1:]:
+        wp.LineTo(xi, y)
+    face = wp.LineTo(0.0, H).Close().Face()
+    for e in face.edges:
+        c = e.center
+        if c.x < eps:
+            e.name = "clamp"
+        elif c.x < xi - eps:
+            e.name = "bottom" if c.y < eps else "top"
+        else:
+            # longer than its cell, so that netgen does not split it
+            e.name, e.maxh = "interface", 1.5 * geom.band_h
+    coarse = OCCGeometry(face, dim=2).GenerateMesh(maxh=geom.coarse_h, grading=geom.grading)
+
+    m = NGMesh(dim=2)
+    dom = m.AddRegion("default", dim=2)
+    bcs = {}
+
+    def bc(name):
+        if name not in bcs:
+            bcs[name] = m.AddRegion(name, dim=1)
+        return bcs[name]
+
+    # the coarse part, with its nodes on the band edge indexed by row
+    pid = {}
+    row_pid = {}
+    tol = 1e-6 * geom.band_h
+    for i, p in enumerate(coarse.Points(), start=1):
+        pid[i] = m.Add(MeshPoint(Pnt(p[0], p[1], 0.0)))
+        if abs(p[0] - xi) < tol:
+            r = int(np.argmin(np.abs(ys - p[1])))
+            if abs(ys[r] - p[1]) > tol or r in row_pid:
+                raise RuntimeError(f"structured band: netgen node ({p[0]}, {p[1]}) on the band "
+                                   f"edge is not a row node")
+            row_pid[r] = pid[i]
+    if len(row_pid) != len(ys):
+        raise RuntimeError(f"structured band: netgen put {len(row_pid)} nodes on the band edge, "
+                           f"the band has {len(ys)} rows")
+    for el in coarse.Elements2D():
+        m.Add(Element2D(dom, [pid[v.nr] for v in el.vertices]))
+    for s in coarse.Elements1D():
+        name = coarse.GetBCName(s.index - 1)
+        if name != "interface":
+            m.Add(Element1D([pid[v.nr] for v in s.vertices], index=bc(name)))
+
+    # the band: node (j, r) at (xs[j], ys[r]); column 0 is the coarse part's edge
+    nodes = np.empty((len(xs), len(ys)), dtype=object)
+    nodes[0, :] = [row_pid[r] for r in range(len(ys))]
+    for j in range(1, len(xs)):
+        for r, y in enumerate(ys):
+            nodes[j, r] = m.Add(MeshPoint(Pnt(float(xs[j]), float(y), 0.0)))
+    for j in range(len(xs) - 1):
+        for r in range(len(ys) - 1):
+            p00, p10 = nodes[j, r], nodes[j + 1, r]
+            p01, p11 = nodes[j, r + 1], nodes[j + 1, r + 1]
+            rising = (geom.band_diagonal == "rising" or
+                      (geom.band_diagonal == "alternating" and (j + r) % 2 == 0))
+            if rising:
+                m.Add(Element2D(dom, [p00, p10, p11]))
+                m.Add(Element2D(dom, [p00, p11, p01]))
+            else:
+                m.Add(Element2D(dom, [p00, p10, p01]))
+                m.Add(Element2D(dom, [p10, p11, p01]))
+    # boundary segments, counter-clockwise (the domain on their left) like netgen's
+    for j in range(len(xs) - 1):
+        m.Add(Element1D([nodes[j, 0], nodes[j + 1, 0]], index=bc("bottom")))
+        m.Add(Element1D([nodes[j + 1, -1], nodes[j, -1]], index=bc("top")))
+    for r in range(len(ys) - 1):
+        name = "crack" if ys[r + 1] <= a0 + tol else "ligament"
+        m.Add(Element1D([nodes[-1, r], nodes[-1, r + 1]], index=bc(name)))
+    return m
+
+
 def membrane_mesh(geom, cache: bool = True) -> ngs.Mesh:
     """Mesh of a :class:`ngvpf.params.MembraneGeometry`, cached on disk by its parameters
     (meshing the h = 0.1 band takes several seconds)."""
@@ -108,7 +211,8 @@ def membrane_mesh(geom, cache: bool = True) -> ngs.Mesh:
     path = mesh_cache_dir() / f"membrane_{key}.vol"
     if cache and path.exists():
         return ngs.Mesh(str(path))
-    ngmesh = _generate_membrane(geom)
+    ngmesh = (_generate_membrane_structured(geom) if geom.band_mesh == "structured"
+              else _generate_membrane(geom))
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.vol")

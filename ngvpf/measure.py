@@ -88,6 +88,42 @@ def steady_window(t, a, tol: float = 0.03, spacing: float = 1.0, half_window: in
             "a_grid": ag, "v": v, "t_grid": tg}
 
 
+def speed_over(t, a, a0: float, a1: float) -> float:
+    """Mean crack speed over the advance from ``a0`` to ``a1``: ``(a1 - a0) / (t(a1) - t(a0))``,
+    the times interpolated on the running maximum of ``a`` (a tip that steps back does not
+    count twice); ``nan`` if the crack did not reach ``a1``.  The same window for every run of a
+    sequence compares them even where no steady phase was found."""
+    t = np.asarray(t, float)
+    a = np.maximum.accumulate(np.asarray(a, float))
+    if a.size == 0 or a[-1] < a1 or a[0] > a0:
+        return math.nan
+    t0, t1 = np.interp([a0, a1], a, t)
+    return float((a1 - a0) / (t1 - t0))
+
+
+def richardson(h, q) -> dict:
+    """Richardson extrapolation of ``q(h) = q0 + C h^p`` from three sizes with a constant ratio
+    ``r = h1/h2 = h2/h3`` (within 2 %): ``r^p = (q1 - q2)/(q2 - q3)``,
+    ``q0 = q3 + (q3 - q2)/(r^p - 1)``.  Returns ``q0``, the observed order ``p`` and the error of
+    the finest member, ``q3/q0 - 1``.  Raises ``ValueError`` when the sequence is not monotone
+    (the differences change sign, or one vanishes): then it is not in its asymptotic range and
+    no limit can be given."""
+    h1, h2, h3 = (float(v) for v in h)
+    q1, q2, q3 = (float(v) for v in q)
+    r = h1 / h2
+    if not (h1 > h2 > h3 > 0) or abs(h2 / h3 / r - 1.0) > 0.02:
+        raise ValueError(f"richardson: sizes {h} must fall by a constant ratio")
+    d12, d23 = q1 - q2, q2 - q3
+    if d12 * d23 <= 0.0:
+        raise ValueError(f"richardson: {q} is not monotone in h; no limit")
+    rp = d12 / d23
+    p = math.log(rp) / math.log(r)
+    if p <= 0.0:
+        raise ValueError(f"richardson: {q} does not converge (observed order {p:.2f})")
+    q0 = q3 + (q3 - q2) / (rp - 1.0)
+    return {"limit": q0, "order": p, "finest_error": q3 / q0 - 1.0}
+
+
 def rate_per_length(a, q, a0: float, a1: float) -> float:
     """``dq/da`` over ``a0 <= a <= a1`` by least squares (e.g. ``-dF/da`` = tearing energy)."""
     a = np.asarray(a, float)

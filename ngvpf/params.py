@@ -527,6 +527,21 @@ class MembraneGeometry(_Params):
         Element size away from the band, at least ``band_h``.
     grading : float
         Netgen's mesh grading in ``(0, 1]`` (smaller: slower growth of the elements).
+    band_mesh : {"free", "structured"}
+        How the band is meshed.  ``free``: by netgen (unstructured triangles of size
+        ``band_h``).  ``structured``: squares of side ``band_h`` or a little less (the width
+        and both parts of the height, below and above ``crack_length``, divided into whole
+        numbers of cells), each cut into two triangles by a diagonal (``band_diagonal``);
+        the rest is meshed by netgen through the band's nodes.  A crack running up the band
+        then meets the same mesh every ``band_h``, so the discrete fracture energy per unit
+        length no longer depends on how an unstructured mesh happens to lie along the path.
+    band_diagonal : {"alternating", "rising", "falling"}
+        The diagonal that cuts the squares of a structured band: ``rising`` from the lower
+        left corner to the upper right one (the crack runs upwards), ``falling`` the mirror
+        image, ``alternating`` the two in a checkerboard (the "union jack" pattern), which the
+        mirror in the crack direction maps onto itself.  At band h 0.25 = l_f/4 the single
+        diagonals bias the crack strongly: rising ran at 5.4, falling arrested at a = 12.8
+        (elastic cutting case).
     """
 
     half_width: float = 40.0
@@ -536,6 +551,8 @@ class MembraneGeometry(_Params):
     band_h: float = 0.25
     coarse_h: float = 4.0
     grading: float = 0.3
+    band_mesh: str = "free"
+    band_diagonal: str = "alternating"
 
     def __post_init__(self):
         o = "MembraneGeometry"
@@ -550,6 +567,8 @@ class MembraneGeometry(_Params):
         _set(self, "coarse_h", check_real(o, "coarse_h", self.coarse_h, self.band_h,
                                           self.half_width))
         _set(self, "grading", check_real(o, "grading", self.grading, 0.0, 1.0, lo_open=True))
+        check_choice(o, "band_mesh", self.band_mesh, {"free", "structured"})
+        check_choice(o, "band_diagonal", self.band_diagonal, {"alternating", "rising", "falling"})
         if self.band_h > 0.25:
             warnings.warn(f"MembraneGeometry.band_h = {self.band_h} is coarser than l_f/4: the "
                           f"damage band (width l_f) is resolved by fewer than 4 elements",

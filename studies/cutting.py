@@ -9,7 +9,8 @@ the tearing energy is Gamma = -dF/da over that phase, split into Gamma_v = dD_v/
 Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for the half domain.
 
     python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
-                              [--tau T] [--band-h H] [--order P] [--dt DT] [--a-stop A]
+                              [--tau T] [--band-h H] [--band-mesh free|structured] [--order P]
+                              [--dt DT] [--a-stop A]
                               [--t-max T]
                               [--insert-viscous frozen|relaxed]
                               [--resume] [--overwrite] [--checkpoint-every N]
@@ -33,11 +34,13 @@ from ngvpf.runner import run  # noqa: E402
 from ngvpf.study import main_guard, progress_printer, study_parser  # noqa: E402
 
 #: the default run: elastic limit of the paper's base case (chi = 15, lambda_pre = 2)
-DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1, dt=None)
+DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1, dt=None,
+                band_mesh="free")
 
 
 def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1,
-                   dt=None, quick=False, **solver_changes) -> CuttingRun:
+                   dt=None, quick=False, band_mesh="free",
+                   band_diagonal="alternating", **solver_changes) -> CuttingRun:
     """The cutting run with the given parameters.
 
     ``dt = None`` lets the step follow the damage rate (``dd_target``); a number fixes the step
@@ -46,7 +49,7 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
     A band coarser than 0.25 is not a shortcut: at 0.5 the crack does not run at all at
     lambda_pre = 2 (the tip is too blunt to reach the damage threshold).
     """
-    geom = dict(band_h=band_h)
+    geom = dict(band_h=band_h, band_mesh=band_mesh, band_diagonal=band_diagonal)
     load = dict(lambda_pre=lambda_pre)
     # converged step control: BDF2 with at most ~0.1 change of d per step (tested: 0.25 % from
     # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that)
@@ -85,6 +88,12 @@ def main(argv=None):
     p.add_argument("--chi", type=float, default=DEFAULTS["chi"])
     p.add_argument("--tau", type=float, default=DEFAULTS["tau"])
     p.add_argument("--band-h", type=float, default=DEFAULTS["band_h"])
+    p.add_argument("--band-mesh", choices=("free", "structured"), default=DEFAULTS["band_mesh"],
+                   help="band meshed by netgen (free) or in squares cut by a diagonal "
+                        "(structured)")
+    p.add_argument("--band-diagonal", choices=("alternating", "rising", "falling"),
+                   default="alternating",
+                   help="the diagonal of a structured band's squares")
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,
@@ -96,7 +105,8 @@ def main(argv=None):
                    help="Cv while the cut is inserted: frozen (the paper) or relaxed (Cv = C)")
     args = p.parse_args(argv)
     cfg = cutting_config(args.lambda_pre, args.beta, args.chi, args.tau, args.band_h,
-                         args.order, args.dt, quick=args.quick)
+                         args.order, args.dt, quick=args.quick, band_mesh=args.band_mesh,
+                         band_diagonal=args.band_diagonal)
     if args.a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=args.a_stop))
     if args.t_max is not None:
@@ -117,7 +127,10 @@ def main(argv=None):
               f"the wake behind the tip "
               f"is still recovering (its length is about v tau (1 + beta) = "
               f"{s['steady_speed'] * s['tau'] * (1 + s['beta']):.3g}; see the README)")
-    band = s.get("numerics", {}).get("viscous_band")
+    numerics = s.get("numerics", {})
+    if "band" in numerics:
+        print(f"note: {numerics['band']['note']}")
+    band = numerics.get("viscous_band")
     if band is not None and not band["within_2_percent"]:
         print(f"note: {band['note']}")
 

@@ -5,13 +5,20 @@ discretisation (P1, band h = 0.1, fixed dt = 0.04, backward Euler, as in the pap
 Sequences (each a cutting run, shared with the other cutting studies through ``--cases``):
 
 * step: BDF2 with the damage change per step ``dd_target`` = 0.2, 0.1, 0.05 at band h = 0.25;
-* mesh: band h = 0.5, 0.25, 0.125 at dd_target = 0.1;
+* mesh: band h = 0.5, 0.25, 0.125 at dd_target = 0.1 (netgen's unstructured band);
+* structured: band h = 0.25, 0.177, 0.125 (ratio sqrt 2) in a structured band
+  (``band_mesh="structured"``, alternating diagonals), run to a = 65; the mean speed over the
+  common window a in [31, 65] of the three sizes is extrapolated to h -> 0
+  (:func:`ngvpf.measure.richardson`);
+* orientation: the structured band with a single diagonal, rising (h = 0.25, 0.125) and
+  falling (h = 0.25): the bias of a mesh that is not symmetric in the crack direction;
 * paper-like: P1, h = 0.1, dt = 0.04, backward Euler.
 
     python studies/cutting_convergence.py [--quick] [--out DIR] [--cases DIR] [--only NAMES]
 
-Writes ``DIR/convergence.csv`` and ``DIR/summary.json``: per run the steady speed, the change to
-the previous member of its sequence, wall time and steps.
+Writes ``DIR/convergence.csv`` and ``DIR/summary.json``: per run the steady speed, the mean
+speed over the common window, wall time and steps; the summary also holds the extrapolation of
+the structured sequence (or why there is none).
 """
 from __future__ import annotations
 
@@ -23,10 +30,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
-from ngvpf import results  # noqa: E402
+from ngvpf import measure, results  # noqa: E402
 from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
 
 PAPER_SPEED = 5.32
+#: structured band sizes (ratio sqrt 2) and the crack length their runs stop at (full size)
+STRUCTURED_H = (0.25, 0.177, 0.125)
+STRUCTURED_A_STOP = 65.0
+
+
+def window(quick=False):
+    """The common window of the mean speeds: inside the steady phase of the full-size runs
+    (it starts at a = 27-31 on the finest band); the reduced specimen has no steady phase."""
+    return (12.0, 20.0) if quick else (31.0, 65.0)
 
 
 def configs(quick=False):
@@ -40,6 +56,15 @@ def configs(quick=False):
                        cutting_config(tau=0.0, quick=quick, dd_target=dd, dd_max=min(1.0, 2 * dd)))
     for h in (0.5, 0.125):
         cases[f"{base}_h{h:g}"] = ("mesh", h, cutting_config(tau=0.0, band_h=h, quick=quick))
+    for h, diag in ([(h, "alternating") for h in STRUCTURED_H]
+                    + [(0.25, "rising"), (0.125, "rising"), (0.25, "falling")]):
+        cfg = cutting_config(tau=0.0, band_h=h, quick=quick, band_mesh="structured",
+                             band_diagonal=diag)
+        if not quick:
+            cfg = cfg.replace(loading=cfg.loading.replace(a_stop=STRUCTURED_A_STOP))
+        name = (f"{base}_h{h:g}_struct" + ("" if diag == "alternating" else f"_{diag}")
+                + ("" if quick else f"_a{STRUCTURED_A_STOP:g}"))
+        cases[name] = ("structured" if diag == "alternating" else "orientation", h, cfg)
     cases[f"{base}_paperlike"] = ("paper", 0.1, cutting_config(
         tau=0.0, band_h=0.1, dt=0.04, quick=quick, time_scheme="euler"))
     return cases
@@ -55,22 +80,46 @@ def main(argv=None):
     pick = set(args.only.split(",")) if args.only else set(allc)
     summaries = run_cases({k: v[2] for k, v in allc.items() if k in pick}, args.cases, args)
     rows = []
+    a0, a1 = window(args.quick)
     for name, (seq, val, cfg) in allc.items():
         f = args.cases / name / "summary.json"
         s = summaries.get(name) or (results.read_json(f) if f.exists() else None)
         if s is None:
             continue
+        h = [r for r in results.read_csv(args.cases / name / "history.csv")
+             if r["phase"] == "propagation"]
         rows.append({"case": name, "sequence": seq, "value": val,
-                     "band_h": cfg.geometry.band_h, "dd_target": cfg.solver.dd_target,
+                     "band_h": cfg.geometry.band_h, "band_mesh": cfg.geometry.band_mesh,
+                     "band_diagonal": cfg.geometry.band_diagonal,
+                     "dd_target": cfg.solver.dd_target,
                      "time_scheme": cfg.solver.time_scheme,
-                     "steady_speed": s.get("steady_speed"), "tearing_energy": s.get("tearing_energy"),
+                     "steady_speed": s.get("steady_speed"),
+                     "window_speed": measure.speed_over([r["t"] for r in h], [r["a"] for r in h],
+                                                        a0, a1),
+                     "tearing_energy": s.get("tearing_energy"),
                      "energy_balance_error": s.get("energy_balance_error"),
                      "steps": s.get("steps"), "wall_time_s": s.get("wall_time_s"),
                      "dofs_u": s.get("dofs", {}).get("u")})
     args.out.mkdir(parents=True, exist_ok=True)
     results.write_csv(args.out / "convergence.csv", rows)
     write_study_summary(args.out, {"study": "cutting_convergence", "quick": args.quick,
-                                   "paper_speed": PAPER_SPEED, "runs": rows})
+                                   "paper_speed": PAPER_SPEED, "window": [a0, a1],
+                                   "structured_limit": structured_limit(rows), "runs": rows})
+
+
+def structured_limit(rows) -> dict:
+    """Richardson extrapolation of the window speed of the structured sequence."""
+    seq = {r["band_h"]: r["window_speed"] for r in rows if r["sequence"] == "structured"}
+    if any(h not in seq or seq[h] != seq[h] for h in STRUCTURED_H):
+        return {"limit": None, "why": f"not every band h of {STRUCTURED_H} has a window speed"}
+    try:
+        out = measure.richardson(STRUCTURED_H, [seq[h] for h in STRUCTURED_H])
+    except ValueError as e:
+        return {"limit": None, "why": str(e)}
+    print(f"structured band sequence {[round(seq[h], 4) for h in STRUCTURED_H]}: limit "
+          f"{out['limit']:.4g}, observed order {out['order']:.2f}, finest "
+          f"{100 * out['finest_error']:+.1f} %")
+    return out
 
 
 if __name__ == "__main__":

@@ -36,6 +36,29 @@ def test_steady_window_finds_the_constant_speed_phase():
     assert 25 <= w["a_start"] <= 36 and 70 <= w["a_end"] <= 85
 
 
+def test_speed_over_a_window():
+    t = np.linspace(0.0, 10.0, 101)
+    a = 5.0 + 2.0 * t + 0.3 * np.sin(7.0 * t) * (t > 6.0)   # constant speed 2 up to t = 6
+    assert measure.speed_over(t, a, 7.0, 15.0) == pytest.approx(2.0, rel=1e-12)
+    assert math.isnan(measure.speed_over(t, a, 7.0, 40.0))      # never reached
+
+
+def test_richardson_recovers_a_known_limit():
+    h = [0.25, 0.25 / 2 ** 0.5, 0.125]
+    for p in (1.0, 2.0):
+        q = [6.1 - 3.0 * hi ** p for hi in h]
+        r = measure.richardson(h, q)
+        assert r["limit"] == pytest.approx(6.1, rel=1e-12)
+        assert r["order"] == pytest.approx(p, rel=1e-12)
+        assert r["finest_error"] == pytest.approx(q[-1] / 6.1 - 1.0, rel=1e-12)
+    with pytest.raises(ValueError, match="not monotone"):
+        measure.richardson(h, [4.3, 4.5, 4.4])
+    with pytest.raises(ValueError, match="does not converge"):
+        measure.richardson(h, [4.0, 4.1, 4.3])
+    with pytest.raises(ValueError, match="constant ratio"):
+        measure.richardson([0.25, 0.2, 0.1], [1.0, 2.0, 2.5])
+
+
 def test_tearing_energy_analytic():
     # eq. (25) for the half domain (b/2 = 40): 20 (l^2 + l^-2 - 2); lambda = 2 -> 45
     assert measure.tearing_energy_analytic(2.0, 40.0) == pytest.approx(45.0)
@@ -73,6 +96,70 @@ def test_cutting_input_checks():
     # the refined band must hold the half damage band (the AT1 profile reaches 1/2 l_f)
     with pytest.raises(ParameterError, match=r"MembraneGeometry.band_width = 0.3 is out of range"):
         MembraneGeometry(band_width=0.3)
+    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_mesh = 'grid' is not one of"):
+        MembraneGeometry(band_mesh="grid")
+
+
+@pytest.mark.parametrize("band_h, diagonal", [(0.25, "rising"), (0.177, "falling"),
+                                              (0.25, "alternating")])
+def test_structured_band_mesh(band_h, diagonal, tmp_path, monkeypatch):
+    """The structured band: the band nodes form the grid of ``structured_band_nodes`` (rows at
+    the crack tip), every band element is a right triangle of the grid with positive area, the
+    band and netgen's part join conformingly (Euler characteristic 1, P1 reproduces a linear
+    field), and the boundaries have their lengths."""
+    import ngsolve as ngs
+    from ngvpf.geometry import membrane_mesh, structured_band_nodes
+    monkeypatch.setenv("NGVPF_MESH_CACHE", str(tmp_path))
+    g = MembraneGeometry(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5,
+                         coarse_h=3.0, band_h=band_h, band_mesh="structured",
+                         band_diagonal=diagonal)
+    mesh = membrane_mesh(g)
+    xs, ys = structured_band_nodes(g)
+    assert np.diff(xs).max() <= band_h + 1e-12 and np.diff(ys).max() <= band_h + 1e-12
+    assert 5.0 in ys
+    xy = np.array([v.point for v in mesh.vertices])
+    band = xy[xy[:, 0] > xs[0] - 1e-9]
+    grid = {(round(x, 9), round(y, 9)) for x in xs for y in ys}
+    assert {(round(x, 9), round(y, 9)) for x, y in band} == grid and len(band) == len(grid)
+    n_band = 0
+    for el in mesh.Elements(ngs.VOL):
+        p = xy[[v.nr for v in el.vertices]]
+        area = 0.5 * ((p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1])
+                      - (p[2, 0] - p[0, 0]) * (p[1, 1] - p[0, 1]))
+        assert area != 0.0
+        if p[:, 0].min() > xs[0] - 1e-9:
+            n_band += 1
+            dx, dy = np.ptp(p[:, 0]), np.ptp(p[:, 1])
+            assert dx == pytest.approx(xs[1] - xs[0], rel=1e-9)
+            assert np.isclose(dy, np.diff(ys), rtol=1e-9).any()
+            assert abs(area) == pytest.approx(0.5 * dx * dy, rel=1e-9)
+            # the hypotenuse: rising (slope +1 in cell units) or falling
+            right = [k for k in range(3) if sum(np.isclose(p[k], p[m]).any() for m in range(3)
+                                                if m != k) == 2]
+            assert len(right) == 1
+            q = np.delete(p, right[0], axis=0)
+            rising = (q[1, 0] - q[0, 0]) * (q[1, 1] - q[0, 1]) > 0
+            if diagonal == "alternating":      # checkerboard of the cell indices
+                j = int(round((p[:, 0].min() - xs[0]) / dx))
+                r = int(np.searchsorted(ys, p[:, 1].min() + 1e-9)) - 1
+                assert rising == ((j + r) % 2 == 0)
+            else:
+                assert rising == (diagonal == "rising")
+    assert n_band == 2 * (len(xs) - 1) * (len(ys) - 1)
+    assert mesh.nv - mesh.nedge + mesh.ne == 1
+    length = {b: ngs.Integrate(1.0, mesh, definedon=mesh.Boundaries(b))
+              for b in ("clamp", "bottom", "top", "crack", "ligament")}
+    assert length == pytest.approx({"clamp": 30.0, "bottom": 20.0, "top": 20.0, "crack": 5.0,
+                                    "ligament": 25.0}, rel=1e-12)
+    fes = ngs.H1(mesh, order=1, dirichlet="clamp|bottom|top|crack|ligament")
+    u, v = fes.TnT()
+    a = ngs.BilinearForm(ngs.grad(u) * ngs.grad(v) * ngs.dx).Assemble()
+    gf = ngs.GridFunction(fes)
+    exact = 0.3 * ngs.x - 0.7 * ngs.y
+    gf.Set(exact, ngs.BND)
+    r = -(a.mat * gf.vec)
+    gf.vec.data += a.mat.Inverse(fes.FreeDofs(), "sparsecholesky") * r
+    assert ngs.Integrate((gf - exact) ** 2, mesh) ** 0.5 < 1e-10
 
 
 def crack_time(history, level):
@@ -116,19 +203,20 @@ def test_quick_cutting_regression():
 
 
 def test_summary_names_non_converged_numerics():
-    """A cutting summary says whether its numerics are the converged ones and, where the
-    elastic-case sequences measured it, how far its speed is from the converged one."""
+    """A cutting summary says whether its step control is the converged one and, where the
+    elastic-case sequences measured it, how far its speed is from the converged one, and how
+    far its band is from the mesh limit."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
     from cutting import cutting_config
-    from ngvpf.problems.membrane import cutting_numerics
-    assert cutting_numerics(cutting_config())["converged_settings"]
-    assert cutting_numerics(cutting_config(band_h=0.125))["converged_settings"]
+    from ngvpf.problems.membrane import ELASTIC_BAND_SPEEDS, cutting_numerics
+    assert cutting_numerics(cutting_config())["step_converged"]
+    assert cutting_numerics(cutting_config(band_h=0.125))["step_converged"]
     n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
-    assert not n["converged_settings"] and n["differs_in"] == ["dd_target = 0.2 > 0.1"]
+    assert not n["step_converged"] and n["differs_in"] == ["dd_target = 0.2 > 0.1"]
     assert n["speed_offset_measured"] == pytest.approx(0.010, abs=1e-3)
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
-    assert not n["converged_settings"] and len(n["differs_in"]) == 2
+    assert not n["step_converged"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
     # the viscous case needs a finer band than the elastic sequence says
     assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
@@ -136,6 +224,18 @@ def test_summary_names_non_converged_numerics():
     assert not v["within_2_percent"] and v["offset_measured"] == pytest.approx(-0.029, abs=1e-3)
     v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177))["viscous_band"]
     assert v["within_2_percent"] and abs(v["offset_measured"]) < 0.002
+    # no band is mesh-converged; the offset of the measured ones from the extrapolated limit
+    b = cutting_numerics(cutting_config())["band"]
+    assert not b["mesh_converged"] and b["band_mesh"] == "free" and b["band_diagonal"] is None
+    lim = b["elastic_mesh_limit"]
+    alt = [ELASTIC_BAND_SPEEDS[("structured", "alternating", h)] for h in (0.25, 0.177, 0.125)]
+    assert alt[0] < alt[1] < alt[2] < lim      # the sequence rises monotonically to its limit
+    assert b["elastic_offset_from_limit"] == pytest.approx(4.3259 / lim - 1.0, rel=1e-12)
+    assert f"{100 * (4.3259 / lim - 1.0):+.1f} %" in b["note"]
+    b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
+    assert b["elastic_speed_measured"] == 0.0 and "does not run through" in b["note"]
+    b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
+    assert b["elastic_offset_from_limit"] is None and "has not been measured" in b["note"]
 
 
 @pytest.mark.slow

@@ -105,51 +105,99 @@ class MembraneProblem(LoadedProblem):
 # ---------------------------------------------------------------------------------------------
 # relaxed-sample cutting (Section 5.2)
 # ---------------------------------------------------------------------------------------------
-#: The converged numerics of the cutting runs (``studies/cutting_convergence.py``, elastic case
-#: lambda_pre = 2, chi = 15): halving the damage change per step from these changes the steady
-#: speed by about 1 % (README, "Convergence").  Finer settings count as converged too.  The
-#: band size is not converged: bands 0.25, 0.22, 0.2, 0.177, 0.125 gave 4.326, 3.738, 4.212,
-#: 4.488, 4.375 over a in [31, 65], following the fracture energy laid down per unit length.
-CONVERGED_CUTTING = {"band_h": 0.25, "time_scheme": "bdf2", "dd_target": 0.1}
+#: The step control of the cutting runs that is converged (``studies/cutting_convergence.py``,
+#: elastic case lambda_pre = 2, chi = 15): halving the damage change per step from these
+#: changes the steady speed by about 1 % (BDF2, so the default's step error is about -0.3 %).
+#: Finer settings count as converged too.  The band size is NOT converged, see
+#: :data:`ELASTIC_BAND_SPEEDS`.
+CONVERGED_CUTTING = {"time_scheme": "bdf2", "dd_target": 0.1}
 
-#: Steady speed of the elastic case at other settings, measured, relative to the converged
-#: settings (same run, h = 0.25, BDF2, dd 0.1: 4.339): key = (band_h, time_scheme, dd_target
-#: or "dt=<fixed step>").  ``None``: the crack does not run at all.
+#: Steady speed of the elastic case at other step settings, measured, relative to the default
+#: ones (same run, h = 0.25, BDF2, dd 0.1: 4.339): key = (band_h, time_scheme, dd_target
+#: or "dt=<fixed step>").
 MEASURED_SPEED_OFFSETS = {
     (0.25, "bdf2", 0.2): 4.3830 / 4.3393 - 1.0,
     (0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
-    (0.5, "bdf2", 0.1): None,
 }
+
+#: Mean speed of the elastic case (lambda_pre 2, chi 15, BDF2 dd 0.1) over a in [31, 65] by
+#: band mesh (``results/cutting_cases/lam2_beta5_tau0*``): (band_mesh, band_diagonal, band_h)
+#: -> speed (band_diagonal ``None`` for netgen's free band; 0: the crack arrested).  Netgen's
+#: bands scatter with the mesh; the single diagonals are biased by their orientation (rising
+#: fast, falling arrested at a = 12.8; at h 0.5 the crack does not start); the alternating
+#: pattern, which the mirror in the crack direction maps onto itself, converges.
+ELASTIC_BAND_SPEEDS = {
+    ("free", None, 0.25): 4.3259, ("free", None, 0.22): 3.7380, ("free", None, 0.2): 4.2120,
+    ("free", None, 0.177): 4.4877, ("free", None, 0.125): 4.3750, ("free", None, 0.5): 0.0,
+    ("structured", "rising", 0.25): 5.3909, ("structured", "rising", 0.125): 5.7597,
+    ("structured", "falling", 0.25): 0.0,
+    ("structured", "alternating", 0.25): 4.5690, ("structured", "alternating", 0.177): 4.9246,
+    ("structured", "alternating", 0.125): 5.0260,
+}
+#: the structured sequence extrapolated to h -> 0 (ratio sqrt 2)
+ELASTIC_STRUCTURED_H = (0.25, 0.177, 0.125)
+
+
+def elastic_mesh_limit() -> dict:
+    """Richardson extrapolation (:func:`ngvpf.measure.richardson`) of the alternating structured
+    sequence of :data:`ELASTIC_BAND_SPEEDS`: ``limit``, ``order``, ``finest_error``."""
+    return measure.richardson(ELASTIC_STRUCTURED_H,
+                              [ELASTIC_BAND_SPEEDS[("structured", "alternating", h)]
+                               for h in ELASTIC_STRUCTURED_H])
 
 
 #: The band size in the viscous case of Section 5.3 (lambda_pre 2, chi 15, beta 5, tau 0.1,
-#: BDF2 dd 0.1), measured against band h 0.125 over the same window a in [31, 65] (2.3818;
-#: results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean speed.
-#: Unlike the elastic band sequence (which scatters, see CONVERGED_CUTTING) it settles from
-#: 0.177 on; the default 0.25 is 2.9 % slow: the viscous zone at the tip, about v tau = 0.23
-#: long, is one element of the default band.
+#: BDF2 dd 0.1), measured against netgen's band h 0.125 over the same window a in [31, 65]
+#: (2.3818; results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean
+#: speed (netgen's band).  The free sequence settles from 0.177 on; the default 0.25 is 2.9 %
+#: slow (the viscous zone at the tip, about v tau = 0.23 long, is one element).  Whether the
+#: free band's 0.125 is the mesh limit is not known: see the README.
 VISCOUS_BAND_OFFSETS = {0.25: 2.3116 / 2.3818 - 1.0, 0.177: 2.3863 / 2.3818 - 1.0}
-#: the largest band size measured within 2 % in that viscous case
+#: the largest band size measured within 2 % of netgen's band h 0.125 in that viscous case
 VISCOUS_BAND_H = 0.177
 
 
+def band_numerics(geometry) -> dict:
+    """How far the band of a cutting run is from the mesh limit, measured in the elastic case
+    (:data:`ELASTIC_BAND_SPEEDS`); always ``mesh_converged: False``: no band here is."""
+    g = geometry
+    diag = g.band_diagonal if g.band_mesh == "structured" else None
+    v = ELASTIC_BAND_SPEEDS.get((g.band_mesh, diag, g.band_h))
+    lim = elastic_mesh_limit()
+    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
+    base = (f"the band size is not converged: the elastic speed (lambda_pre 2, chi 15) over a "
+            f"in [31, 65] extrapolates to {lim['limit']:.3f} (structured band, alternating "
+            f"diagonals, h 0.25/0.177/0.125, observed order {lim['order']:.1f})")
+    out = {"band_h": g.band_h, "band_mesh": g.band_mesh, "band_diagonal": diag,
+           "mesh_converged": False, "elastic_speed_measured": v,
+           "elastic_mesh_limit": lim["limit"],
+           "elastic_offset_from_limit": None if v is None else v / lim["limit"] - 1.0}
+    if v is None:
+        out["note"] = f"{base}; {what} has not been measured"
+    elif v == 0.0:
+        out["note"] = f"{base}; on the {what} the elastic crack does not run through"
+    else:
+        out["note"] = (f"{base}; the {what} gives {v:.3f}, "
+                       f"{100 * (v / lim['limit'] - 1.0):+.1f} %")
+    return out
+
+
 def cutting_numerics(config) -> dict:
-    """Whether a cutting configuration uses the converged numerics, in what it differs and,
-    where measured (elastic case), how far its steady speed is from the converged one."""
+    """Whether a cutting configuration uses the converged step control, in what it differs
+    and, where measured (elastic case), how far its steady speed is from the converged one;
+    ``band``: how far its band is from the mesh limit (:func:`band_numerics`)."""
     s, g = config.solver, config.geometry
     fixed = s.dt0 == s.dt_max and s.dd_target >= 1.0     # no damage-rate step control
     step = f"dt={s.dt_max:g}" if fixed else s.dd_target
     differs = []
-    if g.band_h > CONVERGED_CUTTING["band_h"]:
-        differs.append(f"band_h = {g.band_h:g} > {CONVERGED_CUTTING['band_h']:g}")
     if s.time_scheme != CONVERGED_CUTTING["time_scheme"]:
         differs.append(f"time_scheme = {s.time_scheme} (converged: bdf2)")
     if fixed:
         differs.append(f"fixed dt = {s.dt_max:g} instead of the damage-rate step control")
     elif s.dd_target > CONVERGED_CUTTING["dd_target"]:
         differs.append(f"dd_target = {s.dd_target:g} > {CONVERGED_CUTTING['dd_target']:g}")
-    out = {"converged_settings": not differs, "differs_in": differs,
-           "reference": dict(CONVERGED_CUTTING)}
+    out = {"step_converged": not differs, "differs_in": differs,
+           "reference": dict(CONVERGED_CUTTING), "band": band_numerics(g)}
     tau = config.material.tau
     if tau > 0.0 and not math.isinf(tau):
         off = VISCOUS_BAND_OFFSETS.get(g.band_h)
@@ -159,23 +207,23 @@ def cutting_numerics(config) -> dict:
             "note": (f"band h {g.band_h:g} > {VISCOUS_BAND_H:g}: in the measured viscous case "
                      f"(beta 5, tau 0.1) band h 0.25 is "
                      f"{100 * VISCOUS_BAND_OFFSETS[0.25]:+.1f} % and band h 0.177 "
-                     f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from band h 0.125; the "
-                     f"converged_settings flag comes from the elastic case; --band-h "
-                     f"{VISCOUS_BAND_H:g} for a speed within 2 %" if coarse else
-                     f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: in the measured viscous case "
-                     f"(beta 5, tau 0.1) band h 0.177 and 0.125 agree within 0.2 %")}
+                     f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from netgen's band h "
+                     f"0.125; --band-h {VISCOUS_BAND_H:g} for a speed within 2 % of that" if coarse
+                     else f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: in the measured viscous "
+                     f"case (beta 5, tau 0.1) netgen's bands 0.177 and 0.125 agree within "
+                     f"0.2 %")}
     if differs:
         key = (g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
             off = MEASURED_SPEED_OFFSETS[key]
             out["speed_offset_measured"] = off
-            out["note"] = ("not the converged numerics; measured in the elastic case: "
+            out["note"] = ("not the converged step control; measured in the elastic case: "
                            + ("the crack does not run" if off is None else
                               f"steady speed {100 * off:+.1f} % from the converged one"))
         else:
             out["speed_offset_measured"] = None
-            out["note"] = ("not the converged numerics; the offset of these settings has not "
-                           "been measured: compare with studies/cutting_convergence.py")
+            out["note"] = ("not the converged step control; the offset of these settings has "
+                           "not been measured: compare with studies/cutting_convergence.py")
     return out
 
 
