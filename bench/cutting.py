@@ -7,7 +7,8 @@ configuration it prints dofs, steps, staggered and Newton iterations per step, t
 per step split into assembly, factorisation and solves, Cv update and damage step (propagation
 phase), the total wall time, the peak memory and the steady speed with its error against the
 reference (:data:`REFERENCE_SPEEDS`: the extrapolated mesh limit in the elastic case), then
-every configuration's cost and error relative to the first one.  Each run has its own process, so that its peak memory is its own.
+every configuration's cost and error relative to the first one.  Each run has its own
+process, so that its peak memory is its own.
 
     OPENBLAS_NUM_THREADS=1 python bench/cutting.py [--taus 0,0.1] [--configs default,paper]
         [--a-stop A] [--t-max-paper T] [--quick] [--threads N] [--out DIR] [--cases DIR]
@@ -75,7 +76,7 @@ def _elastic_reference():
             f"h -> 0 limit of the structured band with alternating diagonals, h 0.25/0.177/0.125 "
             f"(BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
             f"ELASTIC_BAND_SPEEDS), observed order {lim['order']:.1f}; netgen's bands are "
-            f"11-15 % below it at every size measured")
+            f"11-26 % below it at every size measured")
 
 
 #: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,
@@ -86,7 +87,7 @@ REFERENCE_SPEEDS = {
                  "(results/cutting_cases/lam2_beta5_tau0.1_h0.125_a65); over the same window "
                  "[31, 65]: 2.3116, 2.3863, 2.3818 at band h 0.25, 0.177, 0.125; the structured "
                  "band (alternating diagonals) at h 0.25 gives 2.3235; not shown to be the mesh "
-                 "limit (the elastic netgen bands are 11-15 % below theirs)"),
+                 "limit (the elastic netgen bands are 11-26 % below theirs)"),
 }
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)

@@ -90,7 +90,8 @@ def main(argv=None):
              if r["phase"] == "propagation"]
         rows.append({"case": name, "sequence": seq, "value": val,
                      "band_h": cfg.geometry.band_h, "band_mesh": cfg.geometry.band_mesh,
-                     "band_diagonal": cfg.geometry.band_diagonal,
+                     "band_diagonal": (cfg.geometry.band_diagonal
+                                       if cfg.geometry.band_mesh == "structured" else ""),
                      "dd_target": cfg.solver.dd_target,
                      "time_scheme": cfg.solver.time_scheme,
                      "steady_speed": s.get("steady_speed"),

@@ -236,6 +236,8 @@ def test_summary_names_non_converged_numerics():
     assert b["elastic_speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
     assert b["elastic_offset_from_limit"] is None and "has not been measured" in b["note"]
+    b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen
+    assert b["elastic_speed_measured"] is None and "not the paper's" in b["note"]
 
 
 @pytest.mark.slow

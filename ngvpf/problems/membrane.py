@@ -150,8 +150,9 @@ def elastic_mesh_limit() -> dict:
 #: BDF2 dd 0.1), measured against netgen's band h 0.125 over the same window a in [31, 65]
 #: (2.3818; results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean
 #: speed (netgen's band).  The free sequence settles from 0.177 on; the default 0.25 is 2.9 %
-#: slow (the viscous zone at the tip, about v tau = 0.23 long, is one element).  Whether the
-#: free band's 0.125 is the mesh limit is not known: see the README.
+#: slow (the viscous zone at the tip, about v tau = 0.23 long, is one element).  It is not the
+#: mesh limit: the structured band (alternating diagonals) gives 2.3235 at h 0.25 and 2.4553
+#: at 0.177 (README).
 VISCOUS_BAND_OFFSETS = {0.25: 2.3116 / 2.3818 - 1.0, 0.177: 2.3863 / 2.3818 - 1.0}
 #: the largest band size measured within 2 % of netgen's band h 0.125 in that viscous case
 VISCOUS_BAND_H = 0.177
@@ -162,7 +163,11 @@ def band_numerics(geometry) -> dict:
     (:data:`ELASTIC_BAND_SPEEDS`); always ``mesh_converged: False``: no band here is."""
     g = geometry
     diag = g.band_diagonal if g.band_mesh == "structured" else None
-    v = ELASTIC_BAND_SPEEDS.get((g.band_mesh, diag, g.band_h))
+    # measured on the paper's specimen only (the band's own fields aside)
+    band_fields = ("band_h", "band_mesh", "band_diagonal")
+    paper = all(getattr(g, k) == getattr(MembraneGeometry(), k) for k in g.to_dict()
+                if k not in band_fields)
+    v = ELASTIC_BAND_SPEEDS.get((g.band_mesh, diag, g.band_h)) if paper else None
     lim = elastic_mesh_limit()
     what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
     base = (f"the band size is not converged: the elastic speed (lambda_pre 2, chi 15) over a "
@@ -172,7 +177,9 @@ def band_numerics(geometry) -> dict:
            "mesh_converged": False, "elastic_speed_measured": v,
            "elastic_mesh_limit": lim["limit"],
            "elastic_offset_from_limit": None if v is None else v / lim["limit"] - 1.0}
-    if v is None:
+    if not paper:
+        out["note"] = f"{base}; this specimen (not the paper's) has not been measured"
+    elif v is None:
         out["note"] = f"{base}; {what} has not been measured"
     elif v == 0.0:
         out["note"] = f"{base}; on the {what} the elastic crack does not run through"
