@@ -75,8 +75,9 @@ def _elastic_reference():
     return (lim["limit"],
             f"h -> 0 limit of the structured band with alternating diagonals, h 0.25/0.177/0.125 "
             f"(BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
-            f"ELASTIC_BAND_SPEEDS), observed order {lim['order']:.1f}; netgen's bands are "
-            f"11-26 % below it at every size measured")
+            f"ELASTIC_BAND_SPEEDS), observed order {lim['order']:.1f}; a lower estimate: "
+            f"band h 0.088 rose more than extrapolated (ELASTIC_CHECK_20_29); netgen's bands "
+            f"are 11-26 % below it at every size measured")
 
 
 #: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,

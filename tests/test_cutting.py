@@ -236,6 +236,11 @@ def test_summary_names_non_converged_numerics():
     assert b["elastic_speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
     assert b["elastic_offset_from_limit"] is None and "has not been measured" in b["note"]
+    assert b["elastic_mesh_limit_is_lower_estimate"]
+    # the check at h 0.088 rose more than from 0.177 to 0.125: no limit from the finer three
+    from ngvpf.problems.membrane import ELASTIC_CHECK_20_29 as c
+    with pytest.raises(ValueError, match="does not converge"):
+        measure.richardson((0.177, 0.125, 0.088), [c[0.177], c[0.125], c[0.088]])
     b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen
     assert b["elastic_speed_measured"] is None and "not the paper's" in b["note"]
 

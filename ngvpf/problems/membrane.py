@@ -136,11 +136,19 @@ ELASTIC_BAND_SPEEDS = {
 }
 #: the structured sequence extrapolated to h -> 0 (ratio sqrt 2)
 ELASTIC_STRUCTURED_H = (0.25, 0.177, 0.125)
+#: The check of that sequence's asymptotic range: mean speed over a in [20, 29] on the
+#: alternating bands, band_h -> speed (h 0.088: results/cutting_cases/
+#: lam2_beta5_tau0_h0.088_struct_a45, not yet at a = 45).  From 0.125 to 0.088 it rose by
+#: 0.140, more than from 0.177 to 0.125 (0.101), where the extrapolation predicted +0.03: the
+#: sequence is not in its asymptotic range yet, and :func:`elastic_mesh_limit` is a lower
+#: estimate of the limit.
+ELASTIC_CHECK_20_29 = {0.25: 4.2202, 0.177: 4.5794, 0.125: 4.6803, 0.088: 4.8204}
 
 
 def elastic_mesh_limit() -> dict:
     """Richardson extrapolation (:func:`ngvpf.measure.richardson`) of the alternating structured
-    sequence of :data:`ELASTIC_BAND_SPEEDS`: ``limit``, ``order``, ``finest_error``."""
+    sequence of :data:`ELASTIC_BAND_SPEEDS`: ``limit``, ``order``, ``finest_error``.  A lower
+    estimate of the mesh limit, see :data:`ELASTIC_CHECK_20_29`."""
     return measure.richardson(ELASTIC_STRUCTURED_H,
                               [ELASTIC_BAND_SPEEDS[("structured", "alternating", h)]
                                for h in ELASTIC_STRUCTURED_H])
@@ -172,10 +180,11 @@ def band_numerics(geometry) -> dict:
     what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
     base = (f"the band size is not converged: the elastic speed (lambda_pre 2, chi 15) over a "
             f"in [31, 65] extrapolates to {lim['limit']:.3f} (structured band, alternating "
-            f"diagonals, h 0.25/0.177/0.125, observed order {lim['order']:.1f})")
+            f"diagonals, h 0.25/0.177/0.125, observed order {lim['order']:.1f}), a lower "
+            f"estimate of the limit (band h 0.088 rose more than extrapolated)")
     out = {"band_h": g.band_h, "band_mesh": g.band_mesh, "band_diagonal": diag,
            "mesh_converged": False, "elastic_speed_measured": v,
-           "elastic_mesh_limit": lim["limit"],
+           "elastic_mesh_limit": lim["limit"], "elastic_mesh_limit_is_lower_estimate": True,
            "elastic_offset_from_limit": None if v is None else v / lim["limit"] - 1.0}
     if not paper:
         out["note"] = f"{base}; this specimen (not the paper's) has not been measured"
