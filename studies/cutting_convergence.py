@@ -9,7 +9,9 @@ Sequences (each a cutting run, shared with the other cutting studies through ``-
 * structured: band h = 0.25, 0.177, 0.125 (ratio sqrt 2) in a structured band
   (``band_mesh="structured"``, alternating diagonals), run to a = 65; the mean speed over the
   common window a in [31, 65] of the three sizes is extrapolated to h -> 0
-  (:func:`ngvpf.measure.richardson`);
+  (:func:`ngvpf.measure.richardson`).  Three sizes assume the asymptotic range; a check at
+  band h 0.088 (README, ``ngvpf.problems.membrane.ELASTIC_CHECK_20_29``) found it is not
+  reached yet, so the full-size limit printed is a lower estimate;
 * orientation: the structured band with a single diagonal, rising (h = 0.25, 0.125) and
   falling (h = 0.25): the bias of a mesh that is not symmetric in the crack direction;
 * paper-like: P1, h = 0.1, dt = 0.04, backward Euler.
