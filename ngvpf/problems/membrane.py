@@ -138,8 +138,9 @@ ELASTIC_BAND_SPEEDS = {
 ELASTIC_STRUCTURED_H = (0.25, 0.177, 0.125)
 #: The check of that sequence's asymptotic range: mean speed over a in [20, 29] on the
 #: alternating bands, band_h -> speed (h 0.088: results/cutting_cases/
-#: lam2_beta5_tau0_h0.088_struct_a45, not yet at a = 45).  From 0.125 to 0.088 it rose by
-#: 0.140, more than from 0.177 to 0.125 (0.101), where the extrapolation predicted +0.03: the
+#: lam2_beta5_tau0_h0.088_struct_a45, run to a = 45; over [31, 45] the four give 4.583, 4.936,
+#: 5.038, 5.173).  From 0.125 to 0.088 it rose by 0.140, more than from 0.177 to 0.125
+#: (0.101), where the extrapolation predicted +0.03: the
 #: sequence is not in its asymptotic range yet, and :func:`elastic_mesh_limit` is a lower
 #: estimate of the limit.
 ELASTIC_CHECK_20_29 = {0.25: 4.2202, 0.177: 4.5794, 0.125: 4.6803, 0.088: 4.8204}
