@@ -24,16 +24,20 @@ def tip_position(y: np.ndarray, d: np.ndarray, level: float) -> float:
     return float(y[j] + s * (y[j + 1] - y[j]))
 
 
+def _time_at_length(t, a, lengths):
+    """Times at which the running maximum of ``a(t)`` reaches ``lengths``: the non-decreasing
+    ``a`` inverted by interpolation on its strictly increasing part."""
+    keep = np.concatenate([[True], np.diff(a) > 0])
+    return np.interp(lengths, a[keep], t[keep])
+
+
 def resample_by_length(t, a, spacing: float = 1.0):
     """Times at which the (non-decreasing) crack length ``a(t)`` passes a uniform grid of
     lengths with the given ``spacing``: returns ``(a_grid, t_grid)``."""
     t = np.asarray(t, float)
     a = np.maximum.accumulate(np.asarray(a, float))
     grid = np.arange(math.ceil(a[0] / spacing) * spacing, a[-1] + 1e-12, spacing)
-    # a is non-decreasing: invert by interpolation on its strictly increasing part
-    keep = np.concatenate([[True], np.diff(a) > 0])
-    tg = np.interp(grid, a[keep], t[keep])
-    return grid, tg
+    return grid, _time_at_length(t, a, grid)
 
 
 def local_speed(a_grid, t_grid, half_window: int = 3):
@@ -97,7 +101,7 @@ def speed_over(t, a, a0: float, a1: float) -> float:
     a = np.maximum.accumulate(np.asarray(a, float))
     if a.size == 0 or a[-1] < a1 or a[0] > a0:
         return math.nan
-    t0, t1 = np.interp([a0, a1], a, t)
+    t0, t1 = _time_at_length(t, a, [a0, a1])
     return float((a1 - a0) / (t1 - t0))
 
 

@@ -174,8 +174,8 @@ def band_numerics(geometry) -> dict:
     diag = g.band_diagonal if g.band_mesh == "structured" else None
     # measured on the paper's specimen only (the band's own fields aside)
     band_fields = ("band_h", "band_mesh", "band_diagonal")
-    paper = all(getattr(g, k) == getattr(MembraneGeometry(), k) for k in g.to_dict()
-                if k not in band_fields)
+    ref = MembraneGeometry()
+    paper = all(getattr(g, k) == getattr(ref, k) for k in g.to_dict() if k not in band_fields)
     v = ELASTIC_BAND_SPEEDS.get((g.band_mesh, diag, g.band_h)) if paper else None
     lim = elastic_mesh_limit()
     what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
