@@ -6,7 +6,8 @@ For each case (``--taus``, default 0 and 0.1: lambda_pre = 2, chi = 15, beta = 5
 configuration it prints dofs, steps, staggered and Newton iterations per step, the wall time
 per step split into assembly, factorisation and solves, Cv update and damage step (propagation
 phase), the total wall time, the peak memory and the steady speed with its error against the
-reference (:data:`REFERENCE_SPEEDS`: the extrapolated mesh limit in the elastic case), then
+reference (:data:`REFERENCE_SPEEDS`: the finest structured band measured in each case, a
+lower estimate of the mesh limit), then
 every configuration's cost and error relative to the first one.  Each run has its own
 process, so that its peak memory is its own.
 
@@ -42,7 +43,7 @@ sys.path.insert(0, str(ROOT / "studies"))
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import results  # noqa: E402
-from ngvpf.problems.membrane import elastic_mesh_limit  # noqa: E402
+from ngvpf.problems.membrane import band_reference  # noqa: E402
 from ngvpf.runner import performance  # noqa: E402
 from ngvpf.study import finished_run  # noqa: E402
 
@@ -62,6 +63,8 @@ CONFIGS = {
              {"band_h": 0.177}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "
                    "coupled, BDF2, adaptive dt", {"band_mesh": "structured"}),
+    "structured_fine": ("structured band h 0.177: P1, alternating diagonals, coupled, BDF2, "
+                        "adaptive dt", {"band_mesh": "structured", "band_h": 0.177}),
     "paper_res": ("paper's resolution: P1, band h 0.1, coupled, BDF2, adaptive dt",
                   {"band_h": 0.1}),
     "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
@@ -70,26 +73,24 @@ CONFIGS = {
 }
 
 
-def _elastic_reference():
-    lim = elastic_mesh_limit()
-    return (lim["limit"],
-            f"h -> 0 limit of the structured band with alternating diagonals, h 0.25/0.177/0.125 "
-            f"(BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
-            f"ELASTIC_BAND_SPEEDS), observed order {lim['order']:.1f}; a lower estimate: "
-            f"band h 0.088 rose more than extrapolated (ELASTIC_CHECK_20_29); netgen's bands "
-            f"are 11-26 % below it at every size measured")
+def _reference(tau):
+    ref = band_reference(tau)
+    ext = ref["extrapolation"]
+    seq = ", ".join(f"{v:.4f}" for _, v in ref["sequence"])
+    return (ref["speed"],
+            f"structured band with alternating diagonals, h {ref['band_h']:g} (the finest "
+            f"measured; BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
+            f"BAND_SPEEDS); a lower estimate of the mesh limit: h "
+            f"{'/'.join(f'{h:g}' for h, _ in ref['sequence'])} give {seq}, rising at every "
+            f"refinement; "
+            + (f"the finest three extrapolate to {ext['limit']:.4f} (observed order "
+               f"{ext['order']:.1f})" if ext["limit"] is not None
+               else f"the finest three give no limit ({ext['why']})"))
 
 
 #: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,
 #: where it comes from)
-REFERENCE_SPEEDS = {
-    0.0: _elastic_reference(),
-    0.1: (2.385, "netgen's band h 0.125, BDF2 dd 0.1, steady window a in [29, 65] "
-                 "(results/cutting_cases/lam2_beta5_tau0.1_h0.125_a65); over the same window "
-                 "[31, 65]: 2.3116, 2.3863, 2.3818 at band h 0.25, 0.177, 0.125; the structured "
-                 "band (alternating diagonals) at h 0.25 gives 2.3235; not shown to be the mesh "
-                 "limit (the elastic netgen bands are 11-26 % below theirs)"),
-}
+REFERENCE_SPEEDS = {tau: _reference(tau) for tau in (0.0, 0.1)}
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)
 
@@ -168,7 +169,9 @@ def extrapolated_cost(rows, a_end, t_full=None, tail=0.3):
     return out
 
 
-def report(name, s, run_dir, t_full=None):
+def report(name, s, run_dir, t_full=None, a_end=A_RANGE[1]):
+    """One configuration's figures (printed, and returned as a row); a run stopped before its
+    tip reached ``a_end`` is costed to there (:func:`extrapolated_cost`)."""
     perf = s.get("performance")
     if perf is None:       # a run made before the summary carried it: from its history
         perf = performance(results.read_csv(run_dir / "history.csv"))
@@ -189,7 +192,6 @@ def report(name, s, run_dir, t_full=None):
     rows = propagation_rows(run_dir)
     if rows:
         row["propagation_t"] = rows[-1]["t"]
-    a_end = A_RANGE[1]
     if len(rows) > 3 and rows[-1]["a"] < a_end - 1.0:
         row["extrapolated"] = extrapolated_cost(rows, a_end, t_full)
     print(f"{name:10s} dofs u {row['dofs_u']:7d} d {row['dofs_d']:6d} | steps {row['steps']:5d} "
@@ -262,12 +264,16 @@ def main(argv=None):
             else:
                 run_dir = a.out / f"{name}_tau{tau:g}"
                 s = measure(cfg, run_dir, a.threads)
-            rows.append(report(name, s, run_dir, t_full))
+            # the reduced specimen's crack stops at its a_stop: its run is the full one
+            rows.append(report(name, s, run_dir, t_full,
+                               cfg.loading.a_stop if a.quick else A_RANGE[1]))
             if t_full is None and rows[-1]["extrapolated"] is None:
                 t_full = rows[-1]["propagation_t"]      # the first full run sets the duration
-        ref = REFERENCE_SPEEDS.get(tau)
+        # the references are speeds of the paper's specimen, not of the reduced one
+        ref = None if a.quick else REFERENCE_SPEEDS.get(tau)
         print(f"reference speed, tau = {tau:g}: "
-              + ("not measured" if ref is None else f"{ref[0]} ({ref[1]})"))
+              + ("not measured" + (" for the reduced specimen" if a.quick else "")
+                 if ref is None else f"{ref[0]} ({ref[1]})"))
         compare(rows, ref)
         a.out.mkdir(parents=True, exist_ok=True)
         results.write_json(a.out / f"bench_tau{tau:g}.json",

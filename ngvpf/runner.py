@@ -7,7 +7,8 @@ when a step cannot be completed, with the last good state as checkpoint and ``su
 with status ``failed`` and the reason (and re-raises the error).
 
 ``run(config, out, resume=True)`` continues from ``out/checkpoint.pkl`` as if the run had not
-stopped.  An output directory that holds a different run is refused unless ``overwrite``.
+stopped, also with a later time limit ``t_max`` or crack length ``a_stop`` (``RESUME_FREE``).
+An output directory that holds a different run is refused unless ``overwrite``.
 """
 from __future__ import annotations
 
@@ -52,6 +53,9 @@ def case_for(config, mesh=None):
 #: the field that only limits how long a run goes on: a run resumed with another value, or one
 #: that ended for another reason, is the same run
 TIME_LIMIT = (("loading", "t_max"),)
+#: the fields a resume may change: the time limit and the crack length that ends a cutting run
+#: (neither enters the dynamics; a run that reached its old ``a_stop`` goes on to the new one)
+RESUME_FREE = TIME_LIMIT + (("loading", "a_stop"),)
 
 
 def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
@@ -67,9 +71,10 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     if resume:
         if not (out / "checkpoint.pkl").exists():
             raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
-        # a run may be continued with a later time limit (t_max), nothing else changed
+        # a run may be continued with a later time limit (t_max) or crack length (a_stop),
+        # nothing else changed
         if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
-                                               TIME_LIMIT):
+                                               RESUME_FREE):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
         return          # config.json is rewritten once the checkpoint has been checked
     if cfg_file.exists() or (out / "history.csv").exists():
@@ -145,8 +150,8 @@ class Run:
         state = None
         if resume:
             state = results.load_pickle(self.out / "checkpoint.pkl")
-            # a run may be continued with a later time limit (t_max), nothing else changed
-            if not describes(state["config"], self.config, TIME_LIMIT):
+            # a run may be continued with a later t_max or a_stop, nothing else changed
+            if not describes(state["config"], self.config, RESUME_FREE):
                 raise OutputDirError("checkpoint belongs to a different configuration")
             results.write_json(self.out / "config.json", self.config.to_dict())
         self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
@@ -175,8 +180,9 @@ class Run:
                 self.history_file.truncate_to(self.stepper.step)
 
     def _reopen_last_phase(self):
-        """A finished run resumed with a later time limit: if its last phase ended at its old
-        ``t_end`` (not by its stop condition) and the new one lies further, continue it."""
+        """A finished run resumed with a later limit: if its last phase ended at its old
+        ``t_end``, or by a stop condition that no longer holds (``a_stop`` moved further), and the
+        new ``t_end`` lies further, continue it."""
         phases = self.case.phases()
         if self.phase_index < len(phases) or not self.stepper.history:
             return

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import results
 from .params import describes
-from .runner import TIME_LIMIT, OutputDirError, run
+from .runner import RESUME_FREE, TIME_LIMIT, OutputDirError, run
 
 
 def study_parser(name: str, description: str) -> argparse.ArgumentParser:
@@ -81,7 +81,7 @@ def run_cases(cases: dict, out: Path, args) -> dict:
             summaries[name] = results.read_json(done)
             continue
         resume = bool(args.resume and (d / "checkpoint.pkl").exists()
-                      and same_config(d, cfg, TIME_LIMIT))
+                      and same_config(d, cfg, RESUME_FREE))
         print(f"[{name}] running{' (resumed)' if resume else ''} -> {d}", flush=True)
         log = None if args.quiet else progress_printer(name)
         res = run(cfg, d, overwrite=args.overwrite, resume=resume, log=log,

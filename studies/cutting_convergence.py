@@ -6,12 +6,12 @@ Sequences (each a cutting run, shared with the other cutting studies through ``-
 
 * step: BDF2 with the damage change per step ``dd_target`` = 0.2, 0.1, 0.05 at band h = 0.25;
 * mesh: band h = 0.5, 0.25, 0.125 at dd_target = 0.1 (netgen's unstructured band);
-* structured: band h = 0.25, 0.177, 0.125 (ratio sqrt 2) in a structured band
+* structured: band h = 0.25, 0.177, 0.125, 0.088 (ratio sqrt 2) in a structured band
   (``band_mesh="structured"``, alternating diagonals), run to a = 65; the mean speed over the
-  common window a in [31, 65] of the three sizes is extrapolated to h -> 0
-  (:func:`ngvpf.measure.richardson`).  Three sizes assume the asymptotic range; a check at
-  band h 0.088 (README, ``ngvpf.problems.membrane.ELASTIC_CHECK_20_29``) found it is not
-  reached yet, so the full-size limit printed is a lower estimate;
+  common window a in [31, 65] rises at every refinement, and the finest three are extrapolated
+  to h -> 0 (:func:`ngvpf.measure.richardson`) if they are in their asymptotic range (they are
+  not: the last step, +0.136, is larger than the one before, +0.101), else the finest speed is
+  given as a lower estimate of the limit;
 * orientation: the structured band with a single diagonal, rising (h = 0.25, 0.125) and
   falling (h = 0.25): the bias of a mesh that is not symmetric in the crack direction;
 * paper-like: P1, h = 0.1, dt = 0.04, backward Euler.
@@ -37,7 +37,7 @@ from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary
 
 PAPER_SPEED = 5.32
 #: structured band sizes (ratio sqrt 2) and the crack length their runs stop at (full size)
-STRUCTURED_H = (0.25, 0.177, 0.125)
+STRUCTURED_H = (0.25, 0.177, 0.125, 0.088)
 STRUCTURED_A_STOP = 65.0
 
 
@@ -111,17 +111,26 @@ def main(argv=None):
 
 
 def structured_limit(rows) -> dict:
-    """Richardson extrapolation of the window speed of the structured sequence."""
+    """The structured sequence's mesh limit: Richardson extrapolation of the window speeds of
+    its finest three sizes, or, where that is refused (not in the asymptotic range), ``limit``
+    ``None`` with the reason; ``lower_estimate``: the finest band's speed if the sequence rises
+    at every refinement (``None`` otherwise)."""
     seq = {r["band_h"]: r["window_speed"] for r in rows if r["sequence"] == "structured"}
     if any(h not in seq or seq[h] != seq[h] for h in STRUCTURED_H):
-        return {"limit": None, "why": f"not every band h of {STRUCTURED_H} has a window speed"}
+        return {"limit": None, "lower_estimate": None,
+                "why": f"not every band h of {STRUCTURED_H} has a window speed"}
+    q = [seq[h] for h in STRUCTURED_H]
+    rising = all(b > a for a, b in zip(q, q[1:]))
     try:
-        out = measure.richardson(STRUCTURED_H, [seq[h] for h in STRUCTURED_H])
+        out = measure.richardson(STRUCTURED_H[-3:], q[-3:])
     except ValueError as e:
-        return {"limit": None, "why": str(e)}
-    print(f"structured band sequence {[round(seq[h], 4) for h in STRUCTURED_H]}: limit "
-          f"{out['limit']:.4g}, observed order {out['order']:.2f}, finest "
-          f"{100 * out['finest_error']:+.1f} %")
+        out = {"limit": None, "why": str(e)}
+    out["lower_estimate"] = q[-1] if rising else None
+    print(f"structured band sequence {[round(v, 4) for v in q]} at h {list(STRUCTURED_H)}: "
+          + (f"limit {out['limit']:.4g}, observed order {out['order']:.2f}, finest "
+             f"{100 * out['finest_error']:+.1f} %" if out["limit"] is not None
+             else f"no limit ({out['why']})")
+          + (f"; rising at every refinement, so the limit is above {q[-1]:.4g}" if rising else ""))
     return out
 
 

@@ -209,7 +209,7 @@ def test_summary_names_non_converged_numerics():
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
     from cutting import cutting_config
-    from ngvpf.problems.membrane import ELASTIC_BAND_SPEEDS, cutting_numerics
+    from ngvpf.problems.membrane import band_reference, cutting_numerics
     assert cutting_numerics(cutting_config())["step_converged"]
     assert cutting_numerics(cutting_config(band_h=0.125))["step_converged"]
     n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
@@ -218,31 +218,45 @@ def test_summary_names_non_converged_numerics():
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
     assert not n["step_converged"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
-    # the viscous case needs a finer band than the elastic sequence says
+    # the viscous case: the default band is 6.7 % below the finest band measured there,
+    # netgen's finer bands 3.7-3.9 %; only the structured h 0.177 comes within 2 %
     assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
     v = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
-    assert not v["within_2_percent"] and v["offset_measured"] == pytest.approx(-0.029, abs=1e-3)
+    assert not v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(
+        2.3116 / 2.4774 - 1.0, rel=1e-12)
+    assert v["reference"] == band_reference(0.1)["speed"] == 2.4774
+    assert "structured h 0.177" in v["note"]
     v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177))["viscous_band"]
-    assert v["within_2_percent"] and abs(v["offset_measured"]) < 0.002
-    # no band is mesh-converged; the offset of the measured ones from the extrapolated limit
+    assert not v["within_2_percent"]
+    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177,
+                                        band_mesh="structured"))["viscous_band"]
+    assert v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(-0.009, abs=1e-3)
+    v = cutting_numerics(cutting_config(tau=0.3, band_h=0.2))["viscous_band"]
+    assert v["within_2_percent"] is None and "has not been measured" in v["note"]
+    # no band is mesh-converged; the offset of the measured ones from the finest one
     b = cutting_numerics(cutting_config())["band"]
     assert not b["mesh_converged"] and b["band_mesh"] == "free" and b["band_diagonal"] is None
-    lim = b["elastic_mesh_limit"]
-    alt = [ELASTIC_BAND_SPEEDS[("structured", "alternating", h)] for h in (0.25, 0.177, 0.125)]
-    assert alt[0] < alt[1] < alt[2] < lim      # the sequence rises monotonically to its limit
-    assert b["elastic_offset_from_limit"] == pytest.approx(4.3259 / lim - 1.0, rel=1e-12)
-    assert f"{100 * (4.3259 / lim - 1.0):+.1f} %" in b["note"]
+    ref = band_reference(0.0)
+    assert b["reference"] == ref["speed"] and ref["band_h"] == 0.088
+    alt = [v for _, v in ref["sequence"]]
+    assert len(alt) == 4 and alt == sorted(alt)      # it rises at every refinement
+    assert b["offset_from_reference"] == pytest.approx(4.3259 / ref["speed"] - 1.0, rel=1e-12)
+    assert f"{100 * (4.3259 / ref['speed'] - 1.0):+.1f} %" in b["note"]
     b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
-    assert b["elastic_speed_measured"] == 0.0 and "does not run through" in b["note"]
+    assert b["speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
-    assert b["elastic_offset_from_limit"] is None and "has not been measured" in b["note"]
-    assert b["elastic_mesh_limit_is_lower_estimate"]
-    # the check at h 0.088 rose more than from 0.177 to 0.125: no limit from the finer three
-    from ngvpf.problems.membrane import ELASTIC_CHECK_20_29 as c
-    with pytest.raises(ValueError, match="does not converge"):
-        measure.richardson((0.177, 0.125, 0.088), [c[0.177], c[0.125], c[0.088]])
+    assert b["offset_from_reference"] is None and "has not been measured" in b["note"]
+    assert b["reference_is_lower_estimate"]
+    # the elastic steps grow: 0.356, 0.101, 0.136, so the finest three give no limit; the
+    # viscous three (2.3235, 2.4553, 2.4774) extrapolate to 2.482 at observed order 5.2
+    ext = ref["extrapolation"]
+    assert ext["limit"] is None and "does not converge" in ext["why"]
+    ext = band_reference(0.1)["extrapolation"]
+    assert ext["limit"] == pytest.approx(2.4819, abs=1e-4) and ext["order"] > 2
+    with pytest.raises(ValueError, match="not a measured case"):
+        band_reference(1.0)
     b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen
-    assert b["elastic_speed_measured"] is None and "not the paper's" in b["note"]
+    assert b["speed_measured"] is None and "not the paper's" in b["note"]
 
 
 @pytest.mark.slow

@@ -189,7 +189,7 @@ def test_a_run_ended_by_t_max_resumes_with_a_later_one(tmp_path):
     assert first["status"] == "ok" and not first["reached_a_stop"]
     assert first["t_end"] == pytest.approx(0.3)
     h1 = results.read_csv(out / "history.csv")
-    other = short.replace(loading=short.loading.replace(a_stop=15.0))
+    other = short.replace(solver=short.solver.replace(dd_target=0.05))
     with pytest.raises(OutputDirError, match="different"):
         run(other, out, resume=True, threads=1)
     assert results.read_json(out / "config.json")["loading"]["t_max"] == 0.3
@@ -200,3 +200,26 @@ def test_a_run_ended_by_t_max_resumes_with_a_later_one(tmp_path):
     h2 = results.read_csv(out / "history.csv")
     assert_rows_close(h2[:len(h1)], h1)
     assert results.read_json(out / "config.json")["loading"]["t_max"] == 0.6
+
+
+@pytest.mark.slow
+def test_a_run_that_reached_a_stop_resumes_with_a_later_one(tmp_path):
+    """A cutting run that ended with the tip at ``a_stop``, resumed with a later ``a_stop``,
+    goes on from its last step to the new one (same history up to there), and its summary and
+    config describe the longer run."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting import cutting_config
+    cfg = cutting_config(tau=0.0, quick=True)
+    out = tmp_path / "run"
+    first = run(cfg.replace(loading=cfg.loading.replace(a_stop=11.5)), out, threads=1).summary
+    assert first["status"] == "ok" and first["reached_a_stop"]
+    assert 11.5 <= first["a_final"] < 13.0     # the quick case's tip moves < 1 per step here
+    h1 = results.read_csv(out / "history.csv")
+    second = run(cfg.replace(loading=cfg.loading.replace(a_stop=13.0)), out, resume=True,
+                 threads=1).summary
+    assert second["status"] == "ok" and second["reached_a_stop"]
+    assert second["a_final"] >= 13.0 and second["steps"] > first["steps"]
+    h2 = results.read_csv(out / "history.csv")
+    assert len(h2) == second["steps"] > len(h1)
+    assert_rows_close(h2[:len(h1)], h1)
+    assert results.read_json(out / "config.json")["loading"]["a_stop"] == 13.0

@@ -112,3 +112,28 @@ def test_cutting_fields_collects_a_shortened_run(tmp_path):
     assert Path(snaps["quick_lam2_beta5_tau0.3"]).exists()
     assert (tmp_path / "fields" / "fig8_9_tau.png").stat().st_size > 10_000
     assert not (cases / "quick_lam2_beta5_tau1").exists()
+
+
+def test_structured_limit_extrapolates_only_an_asymptotic_sequence():
+    """The convergence study extrapolates the structured band sequence from its finest three
+    sizes only where they converge, and otherwise gives the finest speed as a lower estimate
+    of the limit if the sequence rises at every refinement: the stored elastic speeds (steps
+    0.356, 0.101, 0.136) give no limit; a sequence q0 - C h^2 gives q0 back."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting_convergence import STRUCTURED_H, structured_limit
+    from ngvpf.problems.membrane import BAND_SPEEDS
+
+    def rows(q):
+        return [{"sequence": "structured", "band_h": h, "window_speed": v}
+                for h, v in zip(STRUCTURED_H, q)]
+    stored = [BAND_SPEEDS[0.0][("structured", "alternating", h)] for h in STRUCTURED_H]
+    out = structured_limit(rows(stored))
+    assert out["limit"] is None and "does not converge" in out["why"]
+    assert out["lower_estimate"] == stored[-1] == 5.1619
+    out = structured_limit(rows([5.3 - 2.0 * h ** 2 for h in STRUCTURED_H]))
+    assert out["limit"] == pytest.approx(5.3, abs=2e-3)     # sizes only nearly in ratio sqrt 2
+    assert out["order"] == pytest.approx(2.0, abs=0.05)
+    assert out["lower_estimate"] == pytest.approx(5.3 - 2.0 * 0.088 ** 2)
+    out = structured_limit(rows([4.5, 4.9, 4.8, 4.85]))      # not monotone
+    assert out["limit"] is None and out["lower_estimate"] is None
+    assert structured_limit(rows(stored)[:3])["why"].startswith("not every band h")

@@ -109,7 +109,7 @@ class MembraneProblem(LoadedProblem):
 #: elastic case lambda_pre = 2, chi = 15): halving the damage change per step from these
 #: changes the steady speed by about 1 % (BDF2, so the default's step error is about -0.3 %).
 #: Finer settings count as converged too.  The band size is NOT converged, see
-#: :data:`ELASTIC_BAND_SPEEDS`.
+#: :data:`BAND_SPEEDS`.
 CONVERGED_CUTTING = {"time_scheme": "bdf2", "dd_target": 0.1}
 
 #: Steady speed of the elastic case at other step settings, measured, relative to the default
@@ -120,83 +120,110 @@ MEASURED_SPEED_OFFSETS = {
     (0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
 }
 
-#: Mean speed of the elastic case (lambda_pre 2, chi 15, BDF2 dd 0.1) over a in [31, 65] by
-#: band mesh (``results/cutting_cases/lam2_beta5_tau0*``): (band_mesh, band_diagonal, band_h)
-#: -> speed (band_diagonal ``None`` for netgen's free band; 0: the crack arrested).  Netgen's
-#: bands scatter with the mesh; the single diagonals are biased by their orientation (rising
-#: fast, falling arrested at a = 12.8; at h 0.5 the crack does not start); the alternating
-#: pattern, which the mirror in the crack direction maps onto itself, converges.
-ELASTIC_BAND_SPEEDS = {
-    ("free", None, 0.25): 4.3259, ("free", None, 0.22): 3.7380, ("free", None, 0.2): 4.2120,
-    ("free", None, 0.177): 4.4877, ("free", None, 0.125): 4.3750, ("free", None, 0.5): 0.0,
-    ("structured", "rising", 0.25): 5.3909, ("structured", "rising", 0.125): 5.7597,
-    ("structured", "falling", 0.25): 0.0,
-    ("structured", "alternating", 0.25): 4.5690, ("structured", "alternating", 0.177): 4.9246,
-    ("structured", "alternating", 0.125): 5.0260,
+#: Mean speed over a in [31, 65] of the two measured cutting cases (lambda_pre 2, chi 15,
+#: beta 5, BDF2 dd 0.1; runs ``results/cutting_cases/lam2_beta5_tau{0,0.1}_*``), by band mesh:
+#: case tau -> {(band_mesh, band_diagonal, band_h) -> speed} (band_diagonal ``None`` for netgen's
+#: free band; 0: the crack arrested).  Netgen's bands scatter with the mesh; a single diagonal
+#: biases the crack by its orientation (rising fast, falling arrested at a = 12.8; at h 0.5 the
+#: crack does not start); the alternating pattern, which the mirror in the crack direction maps
+#: onto itself, rises at every refinement, in both cases.
+BAND_SPEEDS = {
+    0.0: {
+        ("free", None, 0.25): 4.3259, ("free", None, 0.22): 3.7380, ("free", None, 0.2): 4.2120,
+        ("free", None, 0.177): 4.4877, ("free", None, 0.125): 4.3750, ("free", None, 0.5): 0.0,
+        ("structured", "rising", 0.25): 5.3909, ("structured", "rising", 0.125): 5.7597,
+        ("structured", "falling", 0.25): 0.0,
+        ("structured", "alternating", 0.25): 4.5690,
+        ("structured", "alternating", 0.177): 4.9246,
+        ("structured", "alternating", 0.125): 5.0260,
+        ("structured", "alternating", 0.088): 5.1619,
+    },
+    0.1: {
+        ("free", None, 0.25): 2.3116, ("free", None, 0.177): 2.3863, ("free", None, 0.125): 2.3818,
+        ("structured", "rising", 0.25): 2.6286,
+        ("structured", "alternating", 0.25): 2.3235,
+        ("structured", "alternating", 0.177): 2.4553,
+        ("structured", "alternating", 0.125): 2.4774,
+    },
 }
-#: the structured sequence extrapolated to h -> 0 (ratio sqrt 2)
-ELASTIC_STRUCTURED_H = (0.25, 0.177, 0.125)
-#: The check of that sequence's asymptotic range: mean speed over a in [20, 29] on the
-#: alternating bands, band_h -> speed (h 0.088: results/cutting_cases/
-#: lam2_beta5_tau0_h0.088_struct_a45, run to a = 45; over [31, 45] the four give 4.583, 4.936,
-#: 5.038, 5.173).  From 0.125 to 0.088 it rose by 0.140, more than from 0.177 to 0.125
-#: (0.101), where the extrapolation predicted +0.03: the
-#: sequence is not in its asymptotic range yet, and :func:`elastic_mesh_limit` is a lower
-#: estimate of the limit.
-ELASTIC_CHECK_20_29 = {0.25: 4.2202, 0.177: 4.5794, 0.125: 4.6803, 0.088: 4.8204}
+#: what each measured case is
+BAND_CASES = {0.0: "elastic case (lambda_pre 2, chi 15)",
+              0.1: "viscous case (lambda_pre 2, chi 15, beta 5, tau 0.1)"}
 
 
-def elastic_mesh_limit() -> dict:
-    """Richardson extrapolation (:func:`ngvpf.measure.richardson`) of the alternating structured
-    sequence of :data:`ELASTIC_BAND_SPEEDS`: ``limit``, ``order``, ``finest_error``.  A lower
-    estimate of the mesh limit, see :data:`ELASTIC_CHECK_20_29`."""
-    return measure.richardson(ELASTIC_STRUCTURED_H,
-                              [ELASTIC_BAND_SPEEDS[("structured", "alternating", h)]
-                               for h in ELASTIC_STRUCTURED_H])
+def band_reference(tau: float) -> dict:
+    """The reference speed of a measured case of :data:`BAND_SPEEDS` (``tau`` 0 or 0.1): that of
+    its finest structured band with alternating diagonals.  A lower estimate of the mesh limit,
+    not the limit: the sequence has risen at every refinement, and in the elastic case the
+    step from h 0.125 to 0.088 (+0.136) was larger than the one before (+0.101).
+
+    Returns ``speed``, ``band_h``, ``is_lower_estimate`` (the sequence rises at every
+    refinement), ``sequence`` (``[h, speed]`` from coarse to fine) and
+    ``extrapolation``: :func:`ngvpf.measure.richardson` of the finest three, or ``limit None``
+    and why it was refused."""
+    if tau not in BAND_SPEEDS:
+        raise ValueError(f"band_reference: tau = {tau!r} is not a measured case; measured: "
+                         f"{sorted(BAND_SPEEDS)}")
+    seq = sorted(((h, v) for (mesh, diag, h), v in BAND_SPEEDS[tau].items()
+                  if mesh == "structured" and diag == "alternating"), reverse=True)
+    hs, vs = zip(*seq)
+    rising = all(b > a for a, b in zip(vs, vs[1:]))
+    try:
+        ext = measure.richardson(hs[-3:], vs[-3:])
+    except ValueError as err:
+        ext = {"limit": None, "why": str(err)}
+    return {"case": BAND_CASES[tau], "speed": vs[-1], "band_h": hs[-1],
+            "band_mesh": "structured", "band_diagonal": "alternating",
+            "is_lower_estimate": rising, "sequence": [list(p) for p in seq],
+            "extrapolation": ext}
 
 
-#: The band size in the viscous case of Section 5.3 (lambda_pre 2, chi 15, beta 5, tau 0.1,
-#: BDF2 dd 0.1), measured against netgen's band h 0.125 over the same window a in [31, 65]
-#: (2.3818; results/cutting_cases/lam2_beta5_tau0.1*): band_h -> relative offset of the mean
-#: speed (netgen's band).  The free sequence settles from 0.177 on; the default 0.25 is 2.9 %
-#: slow (the viscous zone at the tip, about v tau = 0.23 long, is one element).  It is not the
-#: mesh limit: the structured band (alternating diagonals) gives 2.3235 at h 0.25 and 2.4553
-#: at 0.177 (README).
-VISCOUS_BAND_OFFSETS = {0.25: 2.3116 / 2.3818 - 1.0, 0.177: 2.3863 / 2.3818 - 1.0}
-#: the largest band size measured within 2 % of netgen's band h 0.125 in that viscous case
-VISCOUS_BAND_H = 0.177
+def _band_against_reference(geometry, tau: float) -> dict:
+    """The speed measured on this band in the case ``tau`` of :data:`BAND_SPEEDS` (the paper's
+    specimen only), its offset from :func:`band_reference` and a note."""
+    g = geometry
+    diag = g.band_diagonal if g.band_mesh == "structured" else None
+    band_fields = ("band_h", "band_mesh", "band_diagonal")
+    ref_geom = MembraneGeometry()
+    paper = all(getattr(g, k) == getattr(ref_geom, k) for k in g.to_dict() if k not in band_fields)
+    v = BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h)) if paper else None
+    ref = band_reference(tau)
+    off = None if v is None or v == 0.0 else v / ref["speed"] - 1.0
+    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
+    base = (f"{ref['case']}: mean speed over a in [31, 65] on the finest band measured "
+            f"(structured, alternating diagonals, h {ref['band_h']:g}) {ref['speed']:.3f}, "
+            + ("a lower estimate of the mesh limit (it has risen at every refinement)"
+               if ref["is_lower_estimate"] else "not the mesh limit"))
+    close = [f"{m} h {h:g}" + (f" ({dg})" if dg else "")
+             for (m, dg, h), s in sorted(BAND_SPEEDS[tau].items(), key=lambda kv: -kv[0][2])
+             if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= 0.02]
+    if not paper:
+        note = f"{base}; this specimen (not the paper's) has not been measured"
+    elif v is None:
+        note = f"{base}; the {what} has not been measured"
+    elif v == 0.0:
+        note = f"{base}; on the {what} the crack does not run through"
+    elif off == 0.0:
+        note = f"{base}; the {what} is that band"
+    else:
+        note = (f"{base}; the {what} gives {v:.3f}, {100 * off:+.1f} %"
+                + ("" if abs(off) <= 0.02 else "; within 2 % of it: "
+                   + (", ".join(close) if close
+                      else f"no band coarser than h {ref['band_h']:g} measured")))
+    return {"speed_measured": v, "reference": ref["speed"], "reference_band_h": ref["band_h"],
+            "reference_is_lower_estimate": ref["is_lower_estimate"], "offset_from_reference": off,
+            "within_2_percent": None if v is None else (off is not None and abs(off) <= 0.02),
+            "note": note}
 
 
 def band_numerics(geometry) -> dict:
     """How far the band of a cutting run is from the mesh limit, measured in the elastic case
-    (:data:`ELASTIC_BAND_SPEEDS`); always ``mesh_converged: False``: no band here is."""
+    (:data:`BAND_SPEEDS`, :func:`band_reference`); always ``mesh_converged: False``: no band
+    here is."""
     g = geometry
-    diag = g.band_diagonal if g.band_mesh == "structured" else None
-    # measured on the paper's specimen only (the band's own fields aside)
-    band_fields = ("band_h", "band_mesh", "band_diagonal")
-    ref = MembraneGeometry()
-    paper = all(getattr(g, k) == getattr(ref, k) for k in g.to_dict() if k not in band_fields)
-    v = ELASTIC_BAND_SPEEDS.get((g.band_mesh, diag, g.band_h)) if paper else None
-    lim = elastic_mesh_limit()
-    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
-    base = (f"the band size is not converged: the elastic speed (lambda_pre 2, chi 15) over a "
-            f"in [31, 65] extrapolates to {lim['limit']:.3f} (structured band, alternating "
-            f"diagonals, h 0.25/0.177/0.125, observed order {lim['order']:.1f}), a lower "
-            f"estimate of the limit (band h 0.088 rose more than extrapolated)")
-    out = {"band_h": g.band_h, "band_mesh": g.band_mesh, "band_diagonal": diag,
-           "mesh_converged": False, "elastic_speed_measured": v,
-           "elastic_mesh_limit": lim["limit"], "elastic_mesh_limit_is_lower_estimate": True,
-           "elastic_offset_from_limit": None if v is None else v / lim["limit"] - 1.0}
-    if not paper:
-        out["note"] = f"{base}; this specimen (not the paper's) has not been measured"
-    elif v is None:
-        out["note"] = f"{base}; {what} has not been measured"
-    elif v == 0.0:
-        out["note"] = f"{base}; on the {what} the elastic crack does not run through"
-    else:
-        out["note"] = (f"{base}; the {what} gives {v:.3f}, "
-                       f"{100 * (v / lim['limit'] - 1.0):+.1f} %")
-    return out
+    return {"band_h": g.band_h, "band_mesh": g.band_mesh,
+            "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else None,
+            "mesh_converged": False, **_band_against_reference(g, 0.0)}
 
 
 def cutting_numerics(config) -> dict:
@@ -217,18 +244,9 @@ def cutting_numerics(config) -> dict:
            "reference": dict(CONVERGED_CUTTING), "band": band_numerics(g)}
     tau = config.material.tau
     if tau > 0.0 and not math.isinf(tau):
-        off = VISCOUS_BAND_OFFSETS.get(g.band_h)
-        coarse = g.band_h > VISCOUS_BAND_H + 1e-12
-        out["viscous_band"] = {
-            "band_h": g.band_h, "offset_measured": off, "within_2_percent": not coarse,
-            "note": (f"band h {g.band_h:g} > {VISCOUS_BAND_H:g}: in the measured viscous case "
-                     f"(beta 5, tau 0.1) band h 0.25 is "
-                     f"{100 * VISCOUS_BAND_OFFSETS[0.25]:+.1f} % and band h 0.177 "
-                     f"{100 * VISCOUS_BAND_OFFSETS[0.177]:+.1f} % from netgen's band h "
-                     f"0.125; --band-h {VISCOUS_BAND_H:g} for a speed within 2 % of that" if coarse
-                     else f"band h {g.band_h:g} <= {VISCOUS_BAND_H:g}: in the measured viscous "
-                     f"case (beta 5, tau 0.1) netgen's bands 0.177 and 0.125 agree within "
-                     f"0.2 %")}
+        # the viscous tip zone (about v tau long) needs its own resolution: the band measured
+        # in the viscous case of Section 5.3
+        out["viscous_band"] = {"band_h": g.band_h, **_band_against_reference(g, 0.1)}
     if differs:
         key = (g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
