@@ -128,6 +128,20 @@ def richardson(h, q) -> dict:
     return {"limit": q0, "order": p, "finest_error": q3 / q0 - 1.0}
 
 
+def sequence_limit(h, q) -> dict:
+    """What a refinement sequence (sizes ``h`` falling, values ``q``) says about its limit:
+    :func:`richardson` of its finest three members (``limit``, ``order``, ``finest_error``), or
+    ``limit None`` and ``why`` it was refused; ``rising``: ``q`` rises at every refinement, and
+    then ``lower_estimate`` is its finest value (else ``None``)."""
+    q = [float(v) for v in q]
+    rising = all(b > a for a, b in zip(q, q[1:]))
+    try:
+        out = richardson(h[-3:], q[-3:])
+    except ValueError as err:
+        out = {"limit": None, "why": str(err)}
+    return {**out, "rising": rising, "lower_estimate": q[-1] if rising else None}
+
+
 def rate_per_length(a, q, a0: float, a1: float) -> float:
     """``dq/da`` over ``a0 <= a <= a1`` by least squares (e.g. ``-dF/da`` = tearing energy)."""
     a = np.asarray(a, float)

@@ -120,17 +120,13 @@ def structured_limit(rows) -> dict:
         return {"limit": None, "lower_estimate": None,
                 "why": f"not every band h of {STRUCTURED_H} has a window speed"}
     q = [seq[h] for h in STRUCTURED_H]
-    rising = all(b > a for a, b in zip(q, q[1:]))
-    try:
-        out = measure.richardson(STRUCTURED_H[-3:], q[-3:])
-    except ValueError as e:
-        out = {"limit": None, "why": str(e)}
-    out["lower_estimate"] = q[-1] if rising else None
+    out = measure.sequence_limit(STRUCTURED_H, q)
     print(f"structured band sequence {[round(v, 4) for v in q]} at h {list(STRUCTURED_H)}: "
           + (f"limit {out['limit']:.4g}, observed order {out['order']:.2f}, finest "
              f"{100 * out['finest_error']:+.1f} %" if out["limit"] is not None
              else f"no limit ({out['why']})")
-          + (f"; rising at every refinement, so the limit is above {q[-1]:.4g}" if rising else ""))
+          + (f"; rising at every refinement, so the limit is above {q[-1]:.4g}"
+             if out["rising"] else ""))
     return out
 
 

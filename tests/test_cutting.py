@@ -57,6 +57,15 @@ def test_richardson_recovers_a_known_limit():
         measure.richardson(h, [4.0, 4.1, 4.3])
     with pytest.raises(ValueError, match="constant ratio"):
         measure.richardson([0.25, 0.2, 0.1], [1.0, 2.0, 2.5])
+    # a longer sequence: extrapolated from its finest three, bounded below where it rises
+    h4 = [0.5 / 2 ** (k / 2) for k in range(4)]
+    s = measure.sequence_limit(h4, [6.1 - 3.0 * hi ** 2 for hi in h4])
+    assert s["limit"] == pytest.approx(6.1, rel=1e-12) and s["rising"]
+    assert s["lower_estimate"] == pytest.approx(6.1 - 3.0 * h4[-1] ** 2, rel=1e-12)
+    s = measure.sequence_limit(h4, [4.0, 4.1, 4.2, 4.4])
+    assert s["limit"] is None and "does not converge" in s["why"] and s["lower_estimate"] == 4.4
+    s = measure.sequence_limit(h4, [4.0, 4.3, 4.2, 4.25])
+    assert not s["rising"] and s["lower_estimate"] is None
 
 
 def test_tearing_energy_analytic():

@@ -167,14 +167,11 @@ def band_reference(tau: float) -> dict:
     seq = sorted(((h, v) for (mesh, diag, h), v in BAND_SPEEDS[tau].items()
                   if mesh == "structured" and diag == "alternating"), reverse=True)
     hs, vs = zip(*seq)
-    rising = all(b > a for a, b in zip(vs, vs[1:]))
-    try:
-        ext = measure.richardson(hs[-3:], vs[-3:])
-    except ValueError as err:
-        ext = {"limit": None, "why": str(err)}
+    lim = measure.sequence_limit(hs, vs)
+    ext = {k: lim[k] for k in ("limit", "order", "finest_error", "why") if k in lim}
     return {"case": BAND_CASES[tau], "speed": vs[-1], "band_h": hs[-1],
             "band_mesh": "structured", "band_diagonal": "alternating",
-            "is_lower_estimate": rising, "sequence": [list(p) for p in seq],
+            "is_lower_estimate": lim["rising"], "sequence": [list(p) for p in seq],
             "extrapolation": ext}
 
 
