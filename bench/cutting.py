@@ -80,9 +80,11 @@ def _reference(tau):
     return (ref["speed"],
             f"structured band with alternating diagonals, h {ref['band_h']:g} (the finest "
             f"measured; BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
-            f"BAND_SPEEDS); a lower estimate of the mesh limit: h "
-            f"{'/'.join(f'{h:g}' for h, _ in ref['sequence'])} give {seq}, rising at every "
-            f"refinement; "
+            f"BAND_SPEEDS); "
+            + ("a lower estimate of the mesh limit" if ref["is_lower_estimate"] else
+               "not the mesh limit")
+            + f": h {'/'.join(f'{h:g}' for h, _ in ref['sequence'])} give {seq}"
+            + (", rising at every refinement; " if ref["is_lower_estimate"] else "; ")
             + (f"the finest three extrapolate to {ext['limit']:.4f} (observed order "
                f"{ext['order']:.1f})" if ext["limit"] is not None
                else f"the finest three give no limit ({ext['why']})"))
