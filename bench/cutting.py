@@ -59,6 +59,9 @@ PAPER_FAITHFUL = {"band_h": 0.1, "dt": PAPER_DT, "scheme": "staggered", "time_sc
 #: name -> (description, changes of cutting_config)
 CONFIGS = {
     "default": ("default: P1, band h 0.25, coupled, BDF2, adaptive dt", {}),
+    "following": ("default with the factorisation pattern following the active set "
+                  "(pattern_rings 0: a new symbolic analysis at every change)",
+                  {"pattern_rings": 0}),
     "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
              {"band_h": 0.177}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "

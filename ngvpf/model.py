@@ -274,8 +274,14 @@ class PhaseFieldModel:
                       + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
                                                           self.dt_eff))
             return SplitEnergyForm(self.X, self._compile(stored), self._compile(damage),
-                                   self.dx, hessian_key=self.dt_eff.Get)
+                                   self.dx, hessian_key=self.dt_eff.Get,
+                                   data_key=self._damage_data)
         return self._cached(("coupled", neq), build)
+
+    def _damage_data(self):
+        """What the damage terms of the coupled functional depend on besides (u, d): the step
+        ``dt/alpha`` and the target ``d*`` (:class:`~ngvpf.forms.SplitEnergyForm`)."""
+        return (self.dt_eff.Get(), self.d_star.vec.FV().NumPy())
 
     def _build_coupled(self):
         self.X = ngs.FESpace([self.V, self.D])
@@ -285,7 +291,8 @@ class PhaseFieldModel:
         self._coupled = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
                                         self.solver.newton_tol, self.solver.newton_maxit,
                                         inverse=self.solver.linear_solver,
-                                        admissible=self._admissible_x, timers=self.timers)
+                                        admissible=self._admissible_x, timers=self.timers,
+                                        pattern_rings=self.solver.pattern_rings)
 
     def _admissible_x(self, vec) -> bool:
         self._xt.vec.data = vec

@@ -300,6 +300,12 @@ class Solver(_Params):
         long for the process it should resolve (e.g. the final snap of a bar).
     linear_solver : str
         Sparse direct solver for the Newton systems: ``"sparsecholesky"`` or ``"umfpack"``.
+    pattern_rings : int
+        ``scheme = "coupled"`` with ``sparsecholesky``: the factorised pattern holds the free
+        d-dofs and this many rings of neighbours around them, and is analysed anew only when
+        a free d-dof leaves it; the d-dofs of the ring that the active set fixes are
+        eliminated in a copy of the Hessian (exact).  ``0``: the pattern follows the active
+        set, a new analysis at every change (about twice the cost of a numeric update).
     time_scheme : str
         ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
         paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
@@ -346,6 +352,7 @@ class Solver(_Params):
     easy_iterations: int = 6
     balance_tol: float = 0.05
     linear_solver: str = "sparsecholesky"
+    pattern_rings: int = 3
     time_scheme: str = "euler"
     predictor: bool = True
     scheme: str = "staggered"
@@ -388,6 +395,7 @@ class Solver(_Params):
         _set(self, "easy_iterations", check_int(o, "easy_iterations", self.easy_iterations, 1))
         _set(self, "balance_tol", check_real(o, "balance_tol", self.balance_tol, 0.0, 1.0,
                                              lo_open=True, allow_inf=False))
+        _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
         _set(self, "linear_solver", check_choice(o, "linear_solver", self.linear_solver,
                                                  {"sparsecholesky", "umfpack", "pardiso"}))
 

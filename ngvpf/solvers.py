@@ -265,7 +265,8 @@ class ProjectedNewton:
 
     def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
                  maxit: int, inverse="sparsecholesky", admissible=None,
-                 timers: Timers | None = None, max_halvings=30, chord_steps=3):
+                 timers: Timers | None = None, max_halvings=30, chord_steps=3,
+                 pattern_rings=3):
         self.form, self.gfx = form, gfx
         self.free = freedofs.copy()
         self.offset, self.n_d = offset, n_d
@@ -279,6 +280,16 @@ class ProjectedNewton:
         self._Ks = gfx.vec.CreateVector()
         self._inv = None
         self._inv_key = None
+        # factorisation on a fixed pattern (see _inverse): the live d-dofs, the copy of the
+        # Hessian that is factorised, its entries that touch live d-dofs, and counters
+        self.pattern_rings = pattern_rings
+        self._pattern = None
+        self._live = None
+        self._copy = None
+        self._touch = None
+        self._adj_dd = None
+        self.symbolic = 0
+        self.numeric = 0
         self.max_qp = 50
         # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
@@ -288,15 +299,81 @@ class ProjectedNewton:
         self._w_chord = gfx.vec.CreateVector()
 
     def _inverse(self, mask: np.ndarray):
-        """Factorisation of the Hessian on the free dofs ``mask``; the symbolic analysis is
-        reused while the mask (active set) and the matrix object stay the same."""
-        key = (mask.tobytes(), id(self.form.mat))
-        if self._inv is not None and key == self._inv_key and self.inverse == "sparsecholesky":
-            self._inv.Update()
+        """Inverse of the Hessian on the free dofs ``mask`` (zero on the others).
+
+        With ``sparsecholesky`` and ``pattern_rings > 0`` the factorised pattern does not
+        follow the active set, which changes at almost every factorisation as the tip moves.
+        It holds the free u-dofs and the *live* d-dofs: the free d-dofs of ``mask`` and
+        ``pattern_rings`` rings of neighbours around them.  A live d-dof that ``mask`` fixes is
+        eliminated in a copy of the Hessian (its row and column replaced by the identity's)
+        and the result is projected on ``mask``: exactly the inverse of the Hessian on
+        ``mask``.  The symbolic analysis (ordering, fill) is redone only when a free d-dof
+        falls outside the live set or the matrix object changes; otherwise a numeric update
+        (``Update()``) of the same pattern.
+        """
+        mat = self.form.mat
+        if self.inverse != "sparsecholesky" or self.pattern_rings <= 0:
+            # the pattern follows the mask: a numeric update only for a repeated mask
+            same = (self._inv is not None and self.inverse == "sparsecholesky"
+                    and self._inv_key is mat and np.array_equal(mask, self._pattern))
+            if same:
+                self._inv.Update()
+                self.numeric += 1
+            else:
+                self._inv = mat.Inverse(ngs.BitArray(mask), inverse=self.inverse)
+                self._inv_key, self._pattern = mat, mask.copy()
+                self.symbolic += 1
+            return self._inv
+        sl = slice(self.offset, self.offset + self.n_d)
+        free_d = mask[sl]
+        new = (self._inv is None or self._inv_key is not mat
+               or not np.array_equal(mask[:self.offset], self._pattern[:self.offset])
+               or bool((free_d & ~self._live).any()))
+        if new:
+            self._new_pattern(mat, mask)
         else:
-            self._inv = self.form.mat.Inverse(ngs.BitArray(mask), inverse=self.inverse)
-            self._inv_key = key
-        return self._inv
+            self._copy.AsVector().data = mat.AsVector()
+        # eliminate the live d-dofs that mask fixes
+        vals = self._copy.AsVector().FV().NumPy()
+        fixed = np.zeros(len(mask), dtype=bool)
+        fixed[self.offset:self.offset + self.n_d] = self._live & ~free_d
+        rows, cols, where = self._touch
+        hit = fixed[rows] | fixed[cols]
+        vals[where[hit]] = np.where(rows[hit] == cols[hit], 1.0, 0.0)
+        if new:
+            self._inv = self._copy.Inverse(ngs.BitArray(self._pattern), inverse="sparsecholesky")
+            self.symbolic += 1
+        else:
+            self._inv.Update()
+            self.numeric += 1
+        return ngs.Projector(ngs.BitArray(mask), True) @ self._inv
+
+    def _new_pattern(self, mat, mask):
+        """Live set and pattern for :meth:`_inverse`: the free d-dofs of ``mask`` grown by
+        ``pattern_rings`` rings of the d-d coupling graph (the Hessian's), within the free dofs."""
+        sl = slice(self.offset, self.offset + self.n_d)
+        vals, cols, indptr = mat.CSR()
+        cols = np.asarray(cols).astype(np.int64)
+        indptr = np.asarray(indptr).astype(np.int64)
+        rows = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr))
+        if self._adj_dd is None or self._inv_key is not mat:
+            dd = (rows >= self.offset) & (cols >= self.offset)
+            self._adj_dd = sp.csr_matrix((np.ones(int(dd.sum())), (rows[dd] - self.offset,
+                                          cols[dd] - self.offset)), shape=(self.n_d, self.n_d))
+        grow = mask[sl].astype(float)
+        for _ in range(self.pattern_rings):
+            grow = grow + self._adj_dd @ grow
+        self._live = (grow > 0.0) & self.free[sl]
+        self._pattern = mask.copy()
+        self._pattern[sl] = self._live
+        live = np.zeros(len(mask), dtype=bool)
+        live[sl] = self._live
+        where = np.flatnonzero(live[rows] | live[cols])
+        self._touch = (rows[where], cols[where], where)
+        self._copy = mat.CreateMatrix()          # a copy, values included
+        # the matrix object itself, not its id: held here, its Python wrapper stays the same
+        # object from call to call (an id of a freed wrapper may not be)
+        self._inv_key = mat
 
     def _project(self, vec, lower, upper):
         a = vec.FV().NumPy()

@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
-def _one_step(chord_steps):
+def _one_step(chord_steps, pattern_rings=3, steps=1):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
@@ -22,11 +22,16 @@ def _one_step(chord_steps):
     m = p.model
     c = m._coupled
     c.chord_steps = chord_steps
+    c.pattern_rings = pattern_rings
     p.set_load(cfg.geometry.half_width * (2.2 - 1.0))
     p.set_d_boundary(1.0)
     m.set_viscous_mode("evolve", 0.05)
     m.prepare_step(0.05)
     info = m.staggered_step(0.05)
+    for _ in range(steps - 1):              # more steps: the damaged zone and the active set grow
+        m.accept()
+        m.prepare_step(0.05, 0.05)
+        info = m.staggered_step(0.05)
     return m, c, info
 
 
@@ -61,3 +66,56 @@ def test_one_gradient_per_iteration(monkeypatch):
     assert info.newton >= 3                      # the step needs several iterations
     # (two per iteration before: 6 for these three iterations)
     assert calls["apply"] <= info.newton + 1
+
+
+def test_fixed_pattern_inverse_is_the_masked_inverse():
+    """ProjectedNewton._inverse factorises a fixed pattern (free u-dofs and the live d-dofs) and
+    eliminates the live d-dofs that the active set fixes: its result must be the inverse of the
+    Hessian on the free dofs of the mask, whatever the mask, and the symbolic analysis must be
+    redone only when a free d-dof leaves the live set."""
+    import ngsolve as ngs
+
+    m, c, _ = _one_step(3, steps=6)
+    n_u, sl = c.offset, slice(c.offset, c.offset + c.n_d)
+    d = m.d.vec.FV().NumPy()
+    grown = np.flatnonzero(c.free[sl] & (d > 1e-8))           # damage grew at these dofs
+    assert grown.size > 5
+    r = c.gfx.vec.CreateVector()
+    r.FV().NumPy()[:] = np.random.default_rng(0).standard_normal(r.size)
+    got, ref = r.CreateVector(), r.CreateVector()
+
+    def masked(free_d):
+        mask = c.free.copy()
+        mask[sl] = False
+        mask[n_u + free_d] = True
+        return mask
+
+    c._inv = None                                               # start a new pattern
+    before = c.symbolic
+    masks = [masked(grown), masked(grown[::2]), masked(grown[1:]), masked(grown[:0])]
+    for mask in masks:
+        got.data = c._inverse(mask) * r
+        ref.data = c.form.mat.Inverse(ngs.BitArray(mask), inverse="sparsecholesky") * r
+        g, e = got.FV().NumPy(), ref.FV().NumPy()
+        # the same factorisation up to the ordering: agreement to round-off (measured 1e-13
+        # relative); 1e-9 leaves room for the conditioning of the damaged elements
+        assert np.max(np.abs(g - e)) <= 1e-9 * np.max(np.abs(e))
+        assert np.all(g[~mask] == 0.0)
+    assert c.symbolic == before + 1                   # all four inside the first live set
+    outside = np.setdiff1d(np.flatnonzero(c.free[sl]), np.flatnonzero(c._live))[:1]
+    got.data = c._inverse(masked(np.concatenate([grown, outside]))) * r
+    assert c.symbolic == before + 2                   # a free d-dof outside: new analysis
+
+
+def test_factorisation_on_a_fixed_pattern_changes_no_result():
+    """The same step with the factorisation following the active set (pattern_rings 0, a new
+    analysis at every change) and on the fixed pattern: the same iterates up to round-off,
+    with fewer analyses."""
+    m0, c0, i0 = _one_step(3, pattern_rings=0, steps=6)
+    m3, c3, i3 = _one_step(3, steps=6)
+    assert c3.symbolic < c0.symbolic
+    assert i0.newton == i3.newton
+    # round-off of two orderings through a few Newton iterations (measured 1e-12)
+    for a, b in ((m0.d, m3.d), (m0.u, m3.u)):
+        x, y = a.vec.FV().NumPy(), b.vec.FV().NumPy()
+        assert np.max(np.abs(x - y)) <= 1e-8 * max(np.max(np.abs(y)), 1.0)

@@ -13,7 +13,7 @@ from ngvpf.kinematics import MembraneKinematics
 RTOL = 1e-12
 
 
-def _setup(mesh):
+def _setup(mesh, expanded=False):
     X = ngs.FESpace([ngs.VectorH1(mesh, order=1, dirichlet="left"), ngs.H1(mesh, order=1)])
     (ut, dt_) = X.TrialFunction()
     kin = MembraneKinematics
@@ -28,7 +28,10 @@ def _setup(mesh):
               + energies.damage_viscous_increment(dt_, dstar, chi, step))
     whole = ngs.BilinearForm(X, symmetric=True)
     whole += ngs.Variation((stored + damage).Compile() * ngs.dx)
-    split = SplitEnergyForm(X, stored.Compile(), damage.Compile(), ngs.dx, step.Get)
+    key = (lambda: (step.Get(), dstar.vec.FV().NumPy())) if expanded else None
+    split = SplitEnergyForm(X, stored.Compile(), damage.Compile(), ngs.dx, step.Get,
+                            data_key=key)
+    split.dstar = dstar
     x = ngs.GridFunction(X)
     x.components[0].Set((0.2 * ngs.x * ngs.y, 0.1 * ngs.x))
     x.components[1].Set(0.5 * ngs.x * ngs.x)
@@ -69,3 +72,37 @@ def test_split_form_matrix_object_is_kept(square_mesh):
     step.Set(0.02)
     split.AssembleLinearization(x)
     assert split.mat is mat
+
+
+def test_expanded_quadratic_part_equals_the_single_variation(square_mesh):
+    """With a data key the quadratic part is evaluated from its expansion at the point where
+    the key last changed: the same energy, gradient and Hessian, at points far from that one,
+    after a change of the step and after a change of the damage target d*."""
+    whole, split, x, step = _setup(square_mesh, expanded=True)
+    integrations = {"n": 0}
+
+    class Counting:                              # counts the integrations of the gradient
+        def __init__(self, form):
+            self.form = form
+
+        def __getattr__(self, name):
+            return getattr(self.form, name)
+
+        def Apply(self, *args):  # noqa: N802
+            integrations["n"] += 1
+            return self.form.Apply(*args)
+
+    split.quadratic = Counting(split.quadratic)
+    _compare(whole, split, x)
+    x.FV().NumPy()[:] *= 0.7                     # a point far from the expansion point
+    _compare(whole, split, x)
+    x.FV().NumPy()[:] *= -1.3
+    _compare(whole, split, x)
+    assert integrations["n"] == 1                # one expansion for three points
+    step.Set(0.01)                               # the Hessian and the expansion change
+    _compare(whole, split, x)
+    # d* changes in place (as every time step does): a stale expansion would be off by
+    # 3 chi/(2 dt) (d - d*) . delta d*, far beyond round-off
+    split.dstar.vec.FV().NumPy()[:] += 0.2
+    _compare(whole, split, x)
+    assert integrations["n"] == 3

@@ -149,6 +149,9 @@ BAND_SPEEDS = {
 #: what each measured case is
 BAND_CASES = {0.0: "elastic case (lambda_pre 2, chi 15)",
               0.1: "viscous case (lambda_pre 2, chi 15, beta 5, tau 0.1)"}
+#: relative offset from :func:`band_reference` within which a band counts as close to it
+#: (the accuracy target of the performance issue: 2 %)
+BAND_TOLERANCE = 0.02
 
 
 def band_reference(tau: float) -> dict:
@@ -193,7 +196,7 @@ def _band_against_reference(geometry, tau: float) -> dict:
                if ref["is_lower_estimate"] else "not the mesh limit"))
     close = [f"{m} h {h:g}" + (f" ({dg})" if dg else "")
              for (m, dg, h), s in sorted(BAND_SPEEDS[tau].items(), key=lambda kv: -kv[0][2])
-             if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= 0.02]
+             if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= BAND_TOLERANCE]
     if not paper:
         note = f"{base}; this specimen (not the paper's) has not been measured"
     elif v is None:
@@ -204,12 +207,13 @@ def _band_against_reference(geometry, tau: float) -> dict:
         note = f"{base}; the {what} is that band"
     else:
         note = (f"{base}; the {what} gives {v:.3f}, {100 * off:+.1f} %"
-                + ("" if abs(off) <= 0.02 else "; within 2 % of it: "
+                + ("" if abs(off) <= BAND_TOLERANCE else "; within 2 % of it: "
                    + (", ".join(close) if close
                       else f"no band coarser than h {ref['band_h']:g} measured")))
     return {"speed_measured": v, "reference": ref["speed"], "reference_band_h": ref["band_h"],
             "reference_is_lower_estimate": ref["is_lower_estimate"], "offset_from_reference": off,
-            "within_2_percent": None if v is None else (off is not None and abs(off) <= 0.02),
+            "within_2_percent": (None if v is None
+                                 else off is not None and abs(off) <= BAND_TOLERANCE),
             "note": note}
 
 
