@@ -227,19 +227,20 @@ def test_summary_names_non_converged_numerics():
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
     assert not n["step_converged"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
-    # the viscous case: the default band is 6.7 % below the finest band measured there,
-    # netgen's finer bands 3.7-3.9 %; only the structured h 0.177 comes within 2 %
+    # the viscous case: the default band is 7.2 % below the finest band measured there,
+    # netgen's finer bands 4.2-4.4 %; of the coarser bands only the structured h 0.177 and
+    # 0.125 come within 2 %
     assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
     v = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
     assert not v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(
-        2.3116 / 2.4774 - 1.0, rel=1e-12)
-    assert v["reference"] == band_reference(0.1)["speed"] == 2.4774
+        2.3116 / 2.4909 - 1.0, rel=1e-12)
+    assert v["reference"] == band_reference(0.1)["speed"] == 2.4909
     assert "structured h 0.177" in v["note"]
     v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177))["viscous_band"]
     assert not v["within_2_percent"]
     v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177,
                                         band_mesh="structured"))["viscous_band"]
-    assert v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(-0.009, abs=1e-3)
+    assert v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(-0.014, abs=1e-3)
     v = cutting_numerics(cutting_config(tau=0.3, band_h=0.2))["viscous_band"]
     assert v["within_2_percent"] is None and "has not been measured" in v["note"]
     # no band is mesh-converged; the offset of the measured ones from the finest one
@@ -257,11 +258,13 @@ def test_summary_names_non_converged_numerics():
     assert b["offset_from_reference"] is None and "has not been measured" in b["note"]
     assert b["reference_is_lower_estimate"]
     # the elastic steps grow: 0.356, 0.101, 0.136, so the finest three give no limit; the
-    # viscous three (2.3235, 2.4553, 2.4774) extrapolate to 2.482 at observed order 5.2
+    # viscous finest three (2.4553, 2.4774, 2.4909) extrapolate to 2.512 at observed order 1.4
+    # (the three coarser ones gave 2.482 at order 5.2, which h 0.088 overshot)
     ext = ref["extrapolation"]
     assert ext["limit"] is None and "does not converge" in ext["why"]
     ext = band_reference(0.1)["extrapolation"]
-    assert ext["limit"] == pytest.approx(2.4819, abs=1e-4) and ext["order"] > 2
+    assert ext["limit"] == pytest.approx(2.5121, abs=1e-4)
+    assert ext["order"] == pytest.approx(1.42, abs=0.01)
     with pytest.raises(ValueError, match="not a measured case"):
         band_reference(1.0)
     b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen

@@ -144,6 +144,7 @@ BAND_SPEEDS = {
         ("structured", "alternating", 0.25): 2.3235,
         ("structured", "alternating", 0.177): 2.4553,
         ("structured", "alternating", 0.125): 2.4774,
+        ("structured", "alternating", 0.088): 2.4909,
     },
 }
 #: what each measured case is
