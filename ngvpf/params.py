@@ -305,7 +305,9 @@ class Solver(_Params):
         d-dofs and this many rings of neighbours around them, and is analysed anew only when
         a free d-dof leaves it; the d-dofs of the ring that the active set fixes are
         eliminated in a copy of the Hessian (exact).  ``0``: the pattern follows the active
-        set, a new analysis at every change (about twice the cost of a numeric update).
+        set, a new analysis at every change (measured in the cutting runs: a factorisation
+        with analysis costs 1.3 times a numeric update on one thread; more on two, where only
+        the numeric part runs in parallel).
     time_scheme : str
         ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
         paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
