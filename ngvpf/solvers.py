@@ -177,6 +177,15 @@ class DamageInfo:
     n_upper: int
 
 
+def _entries(mat):
+    """Row, column and value of every stored entry of the sparse matrix ``mat``, in storage
+    order (that of ``mat.AsVector()``)."""
+    vals, cols, indptr = mat.CSR()
+    indptr = np.asarray(indptr).astype(np.int64)
+    rows = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr))
+    return rows, np.asarray(cols).astype(np.int64), np.asarray(vals)
+
+
 def _csr(mat, n) -> sp.csr_matrix:
     rows, cols, vals = mat.COO()
     return sp.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))), shape=(n, n))
@@ -352,10 +361,7 @@ class ProjectedNewton:
         """Live set and pattern for :meth:`_inverse`: the free d-dofs of ``mask`` grown by
         ``pattern_rings`` rings of the d-d coupling graph (the Hessian's), within the free dofs."""
         sl = slice(self.offset, self.offset + self.n_d)
-        vals, cols, indptr = mat.CSR()
-        cols = np.asarray(cols).astype(np.int64)
-        indptr = np.asarray(indptr).astype(np.int64)
-        rows = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr))
+        rows, cols, _ = _entries(mat)
         if self._adj_dd is None or self._inv_key is not mat:
             dd = (rows >= self.offset) & (cols >= self.offset)
             self._adj_dd = sp.csr_matrix((np.ones(int(dd.sum())), (rows[dd] - self.offset,
@@ -383,10 +389,8 @@ class ProjectedNewton:
         d[fd] = np.clip(d[fd], lower[fd], upper[fd])
 
     def _diagonal(self) -> np.ndarray:
-        vals, cols, indptr = (np.asarray(a) for a in self.form.mat.CSR())
-        indptr = indptr.astype(np.int64)
-        rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
-        diag = np.zeros(len(indptr) - 1)
+        rows, cols, vals = _entries(self.form.mat)
+        diag = np.zeros(self.form.mat.height)
         on = rows == cols
         diag[rows[on]] = vals[on]
         return diag
