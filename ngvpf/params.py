@@ -545,6 +545,10 @@ class MembraneGeometry(_Params):
         the rest is meshed by netgen through the band's nodes.  A crack running up the band
         then meets the same mesh every ``band_h``, so the discrete fracture energy per unit
         length no longer depends on how an unstructured mesh happens to lie along the path.
+    band_h_across : float or None
+        Column width of a structured band (the element size across the crack line), in
+        ``(0, band_h]``; ``None`` means ``band_h`` (squares).  Smaller: rectangles
+        ``band_h_across x band_h``, finer across the wake than along the crack path.
     band_diagonal : {"alternating", "rising", "falling"}
         The diagonal that cuts the squares of a structured band: ``rising`` from the lower
         left corner to the upper right one (the crack runs upwards), ``falling`` the mirror
@@ -563,6 +567,7 @@ class MembraneGeometry(_Params):
     grading: float = 0.3
     band_mesh: str = "free"
     band_diagonal: str = "alternating"
+    band_h_across: float | None = None
 
     def __post_init__(self):
         o = "MembraneGeometry"
@@ -579,6 +584,12 @@ class MembraneGeometry(_Params):
         _set(self, "grading", check_real(o, "grading", self.grading, 0.0, 1.0, lo_open=True))
         check_choice(o, "band_mesh", self.band_mesh, {"free", "structured"})
         check_choice(o, "band_diagonal", self.band_diagonal, {"alternating", "rising", "falling"})
+        if self.band_h_across is not None:
+            if self.band_mesh != "structured":
+                raise ParameterError(f"{o}.band_h_across = {self.band_h_across} needs "
+                                     f"band_mesh = 'structured' (got {self.band_mesh!r})")
+            _set(self, "band_h_across", check_real(o, "band_h_across", self.band_h_across, 0.0,
+                                                   self.band_h, lo_open=True))
         if self.band_h > 0.25:
             warnings.warn(f"MembraneGeometry.band_h = {self.band_h} is coarser than l_f/4: the "
                           f"damage band (width l_f) is resolved by fewer than 4 elements",

@@ -9,7 +9,8 @@ the tearing energy is Gamma = -dF/da over that phase, split into Gamma_v = dD_v/
 Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for the half domain.
 
     python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
-                              [--tau T] [--band-h H] [--band-mesh free|structured] [--order P]
+                              [--tau T] [--band-h H] [--band-mesh free|structured] [--band-h-across HX]
+                              [--order P]
                               [--dt DT] [--a-stop A]
                               [--t-max T]
                               [--insert-viscous frozen|relaxed]
@@ -40,7 +41,8 @@ DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=
 
 def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1,
                    dt=None, quick=False, band_mesh="free",
-                   band_diagonal="alternating", **solver_changes) -> CuttingRun:
+                   band_diagonal="alternating", band_h_across=None,
+                   **solver_changes) -> CuttingRun:
     """The cutting run with the given parameters.
 
     ``dt = None`` lets the step follow the damage rate (``dd_target``); a number fixes the step
@@ -49,7 +51,8 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
     A band coarser than 0.25 is not a shortcut: at 0.5 the crack does not run at all at
     lambda_pre = 2 (the tip is too blunt to reach the damage threshold).
     """
-    geom = dict(band_h=band_h, band_mesh=band_mesh, band_diagonal=band_diagonal)
+    geom = dict(band_h=band_h, band_mesh=band_mesh, band_diagonal=band_diagonal,
+                band_h_across=band_h_across)
     load = dict(lambda_pre=lambda_pre)
     # converged step control: BDF2 with at most ~0.1 change of d per step (tested: 0.25 % from
     # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that)
@@ -94,6 +97,9 @@ def main(argv=None):
     p.add_argument("--band-diagonal", choices=("alternating", "rising", "falling"),
                    default="alternating",
                    help="the diagonal of a structured band's squares")
+    p.add_argument("--band-h-across", type=float, default=None,
+                   help="column width of a structured band, across the crack line (default: "
+                        "the band h, squares)")
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,
@@ -106,7 +112,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     cfg = cutting_config(args.lambda_pre, args.beta, args.chi, args.tau, args.band_h,
                          args.order, args.dt, quick=args.quick, band_mesh=args.band_mesh,
-                         band_diagonal=args.band_diagonal)
+                         band_diagonal=args.band_diagonal, band_h_across=args.band_h_across)
     if args.a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=args.a_stop))
     if args.t_max is not None:

@@ -107,13 +107,19 @@ def test_cutting_input_checks():
         MembraneGeometry(band_width=0.3)
     with pytest.raises(ParameterError, match=r"MembraneGeometry.band_mesh = 'grid' is not one of"):
         MembraneGeometry(band_mesh="grid")
+    with pytest.raises(ParameterError, match=r"band_h_across = 0.1 needs band_mesh = 'structured'"):
+        MembraneGeometry(band_h_across=0.1)
+    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h_across = 0.3 is out of range"):
+        MembraneGeometry(band_mesh="structured", band_h_across=0.3)
 
 
-@pytest.mark.parametrize("band_h, diagonal", [(0.25, "rising"), (0.177, "falling"),
-                                              (0.25, "alternating")])
-def test_structured_band_mesh(band_h, diagonal, tmp_path, monkeypatch):
+@pytest.mark.parametrize("band_h, diagonal, across", [(0.25, "rising", None),
+                                                      (0.177, "falling", None),
+                                                      (0.25, "alternating", None),
+                                                      (0.25, "alternating", 0.1)])
+def test_structured_band_mesh(band_h, diagonal, across, tmp_path, monkeypatch):
     """The structured band: the band nodes form the grid of ``structured_band_nodes`` (rows at
-    the crack tip), every band element is a right triangle of the grid with positive area, the
+    the crack tip, columns ``band_h_across`` wide), every band element is a right triangle of the grid with positive area, the
     band and netgen's part join conformingly (Euler characteristic 1, P1 reproduces a linear
     field), and the boundaries have their lengths."""
     import ngsolve as ngs
@@ -121,10 +127,12 @@ def test_structured_band_mesh(band_h, diagonal, tmp_path, monkeypatch):
     monkeypatch.setenv("NGVPF_MESH_CACHE", str(tmp_path))
     g = MembraneGeometry(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5,
                          coarse_h=3.0, band_h=band_h, band_mesh="structured",
-                         band_diagonal=diagonal)
+                         band_diagonal=diagonal, band_h_across=across)
     mesh = membrane_mesh(g)
     xs, ys = structured_band_nodes(g)
-    assert np.diff(xs).max() <= band_h + 1e-12 and np.diff(ys).max() <= band_h + 1e-12
+    assert np.diff(xs).max() <= (across or band_h) + 1e-12 and np.diff(ys).max() <= band_h + 1e-12
+    # 1.5 / 0.1: 15 columns, not the 6 of squares
+    assert len(xs) - 1 == (15 if across else int(np.ceil(1.5 / band_h - 1e-9)))
     assert 5.0 in ys
     xy = np.array([v.point for v in mesh.vertices])
     band = xy[xy[:, 0] > xs[0] - 1e-9]
@@ -257,6 +265,10 @@ def test_summary_names_non_converged_numerics():
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
     assert b["offset_from_reference"] is None and "has not been measured" in b["note"]
     assert b["reference_is_lower_estimate"]
+    # rectangles are not the squares of the same band_h: not looked up as measured
+    b = cutting_numerics(cutting_config(band_mesh="structured", band_h_across=0.125))["band"]
+    assert b["speed_measured"] is None and b["band_h_across"] == 0.125
+    assert "h 0.25 (0.125 across) has not been measured" in b["note"]
     # the elastic steps grow: 0.356, 0.101, 0.136, so the finest three give no limit; the
     # viscous finest three (2.4553, 2.4774, 2.4909) extrapolate to 2.512 at observed order 1.4
     # (the three coarser ones gave 2.482 at order 5.2, which h 0.088 overshot)

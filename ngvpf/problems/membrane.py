@@ -126,7 +126,9 @@ MEASURED_SPEED_OFFSETS = {
 #: free band; 0: the crack arrested).  Netgen's bands scatter with the mesh; a single diagonal
 #: biases the crack by its orientation (rising fast, falling arrested at a = 12.8; at h 0.5 the
 #: crack does not start); the alternating pattern, which the mirror in the crack direction maps
-#: onto itself, rises at every refinement, in both cases.
+#: onto itself, rises at every refinement, in both cases.  The runs that are kept (config,
+#: summary, crack history) are in ``tests/data/reference_runs/``, and
+#: ``tests/test_reference_runs.py`` recomputes their entries from them.
 BAND_SPEEDS = {
     0.0: {
         ("free", None, 0.25): 4.3259, ("free", None, 0.22): 3.7380, ("free", None, 0.2): 4.2120,
@@ -184,13 +186,16 @@ def _band_against_reference(geometry, tau: float) -> dict:
     specimen only), its offset from :func:`band_reference` and a note."""
     g = geometry
     diag = g.band_diagonal if g.band_mesh == "structured" else None
-    band_fields = ("band_h", "band_mesh", "band_diagonal")
+    # :data:`BAND_SPEEDS` holds square cells only
+    across = g.band_h_across if g.band_h_across not in (None, g.band_h) else None
+    band_fields = ("band_h", "band_mesh", "band_diagonal", "band_h_across")
     ref_geom = MembraneGeometry()
     paper = all(getattr(g, k) == getattr(ref_geom, k) for k in g.to_dict() if k not in band_fields)
-    v = BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h)) if paper else None
+    v = BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h)) if paper and across is None else None
     ref = band_reference(tau)
     off = None if v is None or v == 0.0 else v / ref["speed"] - 1.0
-    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"
+    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"\
+        + (f" ({across:g} across)" if across is not None else "")
     base = (f"{ref['case']}: mean speed over a in [31, 65] on the finest band measured "
             f"(structured, alternating diagonals, h {ref['band_h']:g}) {ref['speed']:.3f}, "
             + ("a lower estimate of the mesh limit (it has risen at every refinement)"
@@ -225,7 +230,7 @@ def band_numerics(geometry) -> dict:
     g = geometry
     return {"band_h": g.band_h, "band_mesh": g.band_mesh,
             "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else None,
-            "mesh_converged": False, **_band_against_reference(g, 0.0)}
+            "band_h_across": g.band_h_across, "mesh_converged": False, **_band_against_reference(g, 0.0)}
 
 
 def cutting_numerics(config) -> dict:
