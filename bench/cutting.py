@@ -90,12 +90,18 @@ def _reference(tau):
             + (", rising at every refinement; " if ref["is_lower_estimate"] else "; ")
             + (f"the finest three extrapolate to {ext['limit']:.4f} (observed order "
                f"{ext['order']:.1f})" if ext["limit"] is not None
-               else f"the finest three give no limit ({ext['why']})"))
+               else f"the finest three give no limit ({ext['why']})")
+            + (f"; estimated limit {ref['cell_fit']['limit']:.4f} (structured squares and "
+               f"rectangles, a in [31, 45], first order in the cell's width and length; "
+               f"ngvpf.problems.membrane.cell_limit)" if ref["cell_fit"] else ""))
 
 
 #: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,
 #: where it comes from)
 REFERENCE_SPEEDS = {tau: _reference(tau) for tau in (0.0, 0.1)}
+#: the mesh limit estimated from squares and rectangles, where measured: tau -> speed
+ESTIMATED_LIMITS = {tau: band_reference(tau)["cell_fit"]["limit"] for tau in (0.0, 0.1)
+                    if band_reference(tau)["cell_fit"]}
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)
 
@@ -219,13 +225,16 @@ def report(name, s, run_dir, t_full=None, a_end=A_RANGE[1]):
     return row
 
 
-def compare(rows, ref):
-    """Cost and error of every configuration relative to the first one."""
+def compare(rows, ref, limit=None):
+    """Cost and error of every configuration relative to the first one (and to the estimated
+    mesh limit ``limit``, where there is one)."""
     base = rows[0]
     cost = lambda r: r["extrapolated"]["t_wall"] if r["extrapolated"] else r["propagation_wall_s"]
     for r in rows:
         v = r["steady_speed"]
         r["speed_error_vs_reference"] = (None if (ref is None or v is None) else v / ref[0] - 1)
+        r["speed_error_vs_estimated_limit"] = (None if (limit is None or v is None)
+                                               else v / limit - 1)
         r["propagation_cost_s"] = cost(r)
         r["cost_ratio_to_first"] = cost(r) / cost(base)
     for r in rows:
@@ -233,7 +242,9 @@ def compare(rows, ref):
         print(f"{r['config']:10s} propagation {r['propagation_cost_s']:8.0f} s"
               f"{' (extrapolated)' if r['extrapolated'] else ''}, x{r['cost_ratio_to_first']:.2f}"
               f" of {base['config']}; steady speed {r['steady_speed']}, error vs reference "
-              f"{'n/a' if err is None else f'{100 * err:+.2f} %'}")
+              f"{'n/a' if err is None else f'{100 * err:+.2f} %'}"
+              + (f", vs estimated limit {100 * r['speed_error_vs_estimated_limit']:+.2f} %"
+                 if r["speed_error_vs_estimated_limit"] is not None else ""))
 
 
 def main(argv=None):
@@ -279,10 +290,12 @@ def main(argv=None):
         print(f"reference speed, tau = {tau:g}: "
               + ("not measured" + (" for the reduced specimen" if a.quick else "")
                  if ref is None else f"{ref[0]} ({ref[1]})"))
-        compare(rows, ref)
+        limit = None if a.quick else ESTIMATED_LIMITS.get(tau)
+        compare(rows, ref, limit)
         a.out.mkdir(parents=True, exist_ok=True)
         results.write_json(a.out / f"bench_tau{tau:g}.json",
-                           {"tau": tau, "reference_speed": ref, "runs": rows})
+                           {"tau": tau, "reference_speed": ref, "estimated_limit": limit,
+                            "runs": rows})
 
 
 if __name__ == "__main__":

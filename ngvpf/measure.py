@@ -142,6 +142,41 @@ def sequence_limit(h, q) -> dict:
     return {**out, "rising": rising, "lower_estimate": q[-1] if rising else None}
 
 
+def linear_limit(h_across, h_along, q) -> dict:
+    """Mesh limit of runs on rectangular cells ``h_across x h_along`` from the least-squares
+    fit ``q = q0 + A h_across + B h_along`` (first order in each size).
+
+    A sequence of squares alone (``h_across = h_along``) cannot separate ``A`` from ``B``:
+    where the two errors have opposite signs it creeps towards ``q0`` with steps that need not
+    shrink.  Returns ``limit`` (``q0``), ``A``, ``B``, ``residuals`` (measured minus fitted),
+    ``max_residual`` and, from four runs on, ``loo_limits``: the limit with each run left out in
+    turn (``None`` where the rest do not determine it), whose range shows how much the limit
+    rests on any one run.  Raises ``ValueError`` for fewer than three runs or sizes that do not
+    determine the three coefficients (all cells of one aspect ratio)."""
+    hx, hy, q = (np.asarray(v, float) for v in (h_across, h_along, q))
+    if not hx.shape == hy.shape == q.shape or hx.ndim != 1:
+        raise ValueError("linear_limit: h_across, h_along and q must be 1-d of one length")
+    m = np.column_stack([np.ones_like(hx), hx, hy])
+    if len(q) < 3 or np.linalg.matrix_rank(m, tol=1e-9 * max(1.0, np.abs(m).max())) < 3:
+        cells = [(round(x, 4), round(y, 4)) for x, y in zip(hx.tolist(), hy.tolist())]
+        raise ValueError(f"linear_limit: {len(q)} runs with cells {cells} do not determine q0, "
+                         f"A and B (at least three runs, not all of one aspect ratio)")
+    (q0, A, B), *_ = np.linalg.lstsq(m, q, rcond=None)
+    res = q - m @ np.array([q0, A, B])
+    out = {"limit": float(q0), "A": float(A), "B": float(B),
+           "residuals": [float(r) for r in res], "max_residual": float(np.abs(res).max())}
+    if len(q) >= 4:
+        loo = []
+        for k in range(len(q)):
+            keep = np.arange(len(q)) != k
+            try:
+                loo.append(linear_limit(hx[keep], hy[keep], q[keep])["limit"])
+            except ValueError:
+                loo.append(None)
+        out["loo_limits"] = loo
+    return out
+
+
 def rate_per_length(a, q, a0: float, a1: float) -> float:
     """``dq/da`` over ``a0 <= a <= a1`` by least squares (e.g. ``-dF/da`` = tearing energy)."""
     a = np.asarray(a, float)

@@ -546,9 +546,9 @@ class MembraneGeometry(_Params):
         then meets the same mesh every ``band_h``, so the discrete fracture energy per unit
         length no longer depends on how an unstructured mesh happens to lie along the path.
     band_h_across : float or None
-        Column width of a structured band (the element size across the crack line), in
-        ``(0, band_h]``; ``None`` means ``band_h`` (squares).  Smaller: rectangles
-        ``band_h_across x band_h``, finer across the wake than along the crack path.
+        Column width of a structured band (the element size across the crack line), like
+        ``band_h`` at most ``l_f/2`` (a warning above ``l_f/4``); ``None`` means ``band_h``
+        (squares).  Otherwise the cells are rectangles ``band_h_across x band_h``.
     band_diagonal : {"alternating", "rising", "falling"}
         The diagonal that cuts the squares of a structured band: ``rising`` from the lower
         left corner to the upper right one (the crack runs upwards), ``falling`` the mirror
@@ -589,7 +589,10 @@ class MembraneGeometry(_Params):
                 raise ParameterError(f"{o}.band_h_across = {self.band_h_across} needs "
                                      f"band_mesh = 'structured' (got {self.band_mesh!r})")
             _set(self, "band_h_across", check_real(o, "band_h_across", self.band_h_across, 0.0,
-                                                   self.band_h, lo_open=True))
+                                                   0.5, lo_open=True))
+            if self.band_h_across > 0.25:
+                warnings.warn(f"MembraneGeometry.band_h_across = {self.band_h_across} is coarser "
+                              f"than l_f/4 across the crack line", stacklevel=3)
         if self.band_h > 0.25:
             warnings.warn(f"MembraneGeometry.band_h = {self.band_h} is coarser than l_f/4: the "
                           f"damage band (width l_f) is resolved by fewer than 4 elements",

@@ -12,6 +12,12 @@ Sequences (each a cutting run, shared with the other cutting studies through ``-
   to h -> 0 (:func:`ngvpf.measure.richardson`) if they are in their asymptotic range (they are
   not: the last step, +0.136, is larger than the one before, +0.101), else the finest speed is
   given as a lower estimate of the limit;
+* cells: structured bands of rectangles (``band_h_across`` across the crack line,
+  ``band_h`` along it), run to a = 45: with the squares, over a in [31, 45], they separate the
+  error of the cell's width from that of its length, and the plane ``v0 + A h_across +
+  B h_along`` through the runs with cells up to 0.18 and aspect ratios up to 2 gives the
+  limit ``v0``
+  (:func:`ngvpf.measure.linear_limit`; full size only);
 * orientation: the structured band with a single diagonal, rising (h = 0.25, 0.125) and
   falling (h = 0.25): the bias of a mesh that is not symmetric in the crack direction;
 * paper-like: P1, h = 0.1, dt = 0.04, backward Euler.
@@ -20,7 +26,7 @@ Sequences (each a cutting run, shared with the other cutting studies through ``-
 
 Writes ``DIR/convergence.csv`` and ``DIR/summary.json``: per run the steady speed, the mean
 speed over the common window, wall time and steps; the summary also holds the extrapolation of
-the structured sequence (or why there is none).
+the structured sequence (or why there is none) and the fit of the cells (``cell_limit``).
 """
 from __future__ import annotations
 
@@ -33,12 +39,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import measure, results  # noqa: E402
+from ngvpf.problems.membrane import CELL_WINDOW, cell_sizes, in_cell_fit  # noqa: E402
 from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
 
 PAPER_SPEED = 5.32
 #: structured band sizes (ratio sqrt 2) and the crack length their runs stop at (full size)
 STRUCTURED_H = (0.25, 0.177, 0.125, 0.088)
 STRUCTURED_A_STOP = 65.0
+#: rectangles (band_h along, band_h_across across) and the crack length their runs stop at
+RECTANGLES = ((0.25, 0.0625), (0.125, 0.0625), (0.0625, 0.125), (0.177, 0.0625),
+              (0.125, 0.088), (0.088, 0.0625))
+CELLS_A_STOP = 45.0
 
 
 def window(quick=False):
@@ -67,6 +78,10 @@ def configs(quick=False):
         name = (f"{base}_h{h:g}_struct" + ("" if diag == "alternating" else f"_{diag}")
                 + ("" if quick else f"_a{STRUCTURED_A_STOP:g}"))
         cases[name] = ("structured" if diag == "alternating" else "orientation", h, cfg)
+    for h, hx in ([] if quick else RECTANGLES):
+        cfg = cutting_config(tau=0.0, band_h=h, band_mesh="structured", band_h_across=hx)
+        cfg = cfg.replace(loading=cfg.loading.replace(a_stop=CELLS_A_STOP))
+        cases[f"{base}_h{h:g}x{hx:g}_struct_a{CELLS_A_STOP:g}"] = ("cells", (h, hx), cfg)
     cases[f"{base}_paperlike"] = ("paper", 0.1, cutting_config(
         tau=0.0, band_h=0.1, dt=0.04, quick=quick, time_scheme="euler"))
     return cases
@@ -90,15 +105,19 @@ def main(argv=None):
             continue
         h = [r for r in results.read_csv(args.cases / name / "history.csv")
              if r["phase"] == "propagation"]
+        g = cfg.geometry
+        cx, cy = cell_sizes(g) if g.band_mesh == "structured" else (None, None)
+        t, a = [r["t"] for r in h], [r["a"] for r in h]
         rows.append({"case": name, "sequence": seq, "value": val,
-                     "band_h": cfg.geometry.band_h, "band_mesh": cfg.geometry.band_mesh,
+                     "band_h": g.band_h, "band_mesh": g.band_mesh,
+                     "band_h_across": g.band_h_across, "cell_across": cx, "cell_along": cy,
                      "band_diagonal": (cfg.geometry.band_diagonal
                                        if cfg.geometry.band_mesh == "structured" else ""),
                      "dd_target": cfg.solver.dd_target,
                      "time_scheme": cfg.solver.time_scheme,
                      "steady_speed": s.get("steady_speed"),
-                     "window_speed": measure.speed_over([r["t"] for r in h], [r["a"] for r in h],
-                                                        a0, a1),
+                     "window_speed": measure.speed_over(t, a, a0, a1),
+                     "cell_window_speed": measure.speed_over(t, a, *CELL_WINDOW),
                      "tearing_energy": s.get("tearing_energy"),
                      "energy_balance_error": s.get("energy_balance_error"),
                      "steps": s.get("steps"), "wall_time_s": s.get("wall_time_s"),
@@ -107,7 +126,27 @@ def main(argv=None):
     results.write_csv(args.out / "convergence.csv", rows)
     write_study_summary(args.out, {"study": "cutting_convergence", "quick": args.quick,
                                    "paper_speed": PAPER_SPEED, "window": [a0, a1],
-                                   "structured_limit": structured_limit(rows), "runs": rows})
+                                   "structured_limit": structured_limit(rows),
+                                   "cell_limit": cell_fit(rows), "runs": rows})
+
+
+def cell_fit(rows) -> dict:
+    """The plane ``v0 + A h_across + B h_along`` through the speeds over a in [31, 45] of the
+    structured squares and rectangles (alternating diagonals) with cells in the fit's range
+    (:func:`ngvpf.problems.membrane.in_cell_fit`; :func:`ngvpf.measure.linear_limit`), or
+    ``limit None`` and why there is none."""
+    use = [r for r in rows if r["sequence"] in ("structured", "cells")
+           and r["cell_window_speed"] == r["cell_window_speed"]
+           and in_cell_fit(r["cell_across"], r["cell_along"])]
+    try:
+        out = measure.linear_limit([r["cell_across"] for r in use],
+                                   [r["cell_along"] for r in use],
+                                   [r["cell_window_speed"] for r in use])
+    except ValueError as err:
+        return {"limit": None, "why": str(err), "cases": [r["case"] for r in use]}
+    print(f"cells: plane through {len(use)} runs, limit {out['limit']:.4g} (A {out['A']:.3g}, "
+          f"B {out['B']:.3g}, largest residual {out['max_residual']:.2g})")
+    return {**out, "cases": [r["case"] for r in use]}
 
 
 def structured_limit(rows) -> dict:

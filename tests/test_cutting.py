@@ -68,6 +68,31 @@ def test_richardson_recovers_a_known_limit():
     assert not s["rising"] and s["lower_estimate"] is None
 
 
+def test_linear_limit_separates_the_two_sizes():
+    """q = q0 + A hx + B hy is recovered exactly from four rectangles; squares alone, or
+    two runs, are refused; a measured point off the plane shows in the residuals."""
+    from ngvpf.measure import linear_limit
+    hx = [0.25, 0.125, 0.0625, 0.125]
+    hy = [0.25, 0.125, 0.25, 0.0625]
+    q = [5.5 - 13.0 * x + 10.0 * y for x, y in zip(hx, hy)]
+    fit = linear_limit(hx, hy, q)
+    assert fit["limit"] == pytest.approx(5.5, abs=1e-12)
+    assert (fit["A"], fit["B"]) == pytest.approx((-13.0, 10.0), abs=1e-10)
+    assert fit["max_residual"] < 1e-12
+    # each three of the four determine the plane: leaving one out changes nothing here
+    assert fit["loo_limits"] == pytest.approx([5.5] * 4, abs=1e-10)
+    with pytest.raises(ValueError, match="do not determine"):
+        linear_limit([0.25, 0.177, 0.125], [0.25, 0.177, 0.125], [4.6, 4.9, 5.0])
+    with pytest.raises(ValueError, match="do not determine"):
+        linear_limit(hx[:2], hy[:2], q[:2])
+    q[1] += 0.1
+    fit = linear_limit(hx, hy, q)
+    assert fit["max_residual"] > 0.01
+    # left out, the perturbed run leaves the exact plane
+    assert fit["loo_limits"][1] == pytest.approx(5.5, abs=1e-10)
+    assert all(abs(v - 5.5) > 1e-3 for i, v in enumerate(fit["loo_limits"]) if i != 1)
+
+
 def test_tearing_energy_analytic():
     # eq. (25) for the half domain (b/2 = 40): 20 (l^2 + l^-2 - 2); lambda = 2 -> 45
     assert measure.tearing_energy_analytic(2.0, 40.0) == pytest.approx(45.0)
@@ -109,8 +134,10 @@ def test_cutting_input_checks():
         MembraneGeometry(band_mesh="grid")
     with pytest.raises(ParameterError, match=r"band_h_across = 0.1 needs band_mesh = 'structured'"):
         MembraneGeometry(band_h_across=0.1)
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h_across = 0.3 is out of range"):
-        MembraneGeometry(band_mesh="structured", band_h_across=0.3)
+    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h_across = 0.6 is out of range"):
+        MembraneGeometry(band_mesh="structured", band_h_across=0.6)
+    with pytest.warns(UserWarning, match=r"band_h_across = 0.4 is coarser than l_f/4"):
+        MembraneGeometry(band_mesh="structured", band_h_across=0.4)
 
 
 @pytest.mark.parametrize("band_h, diagonal, across", [(0.25, "rising", None),
@@ -260,6 +287,24 @@ def test_summary_names_non_converged_numerics():
     assert len(alt) == 4 and alt == sorted(alt)      # it rises at every refinement
     assert b["offset_from_reference"] == pytest.approx(4.3259 / ref["speed"] - 1.0, rel=1e-12)
     assert f"{100 * (4.3259 / ref['speed'] - 1.0):+.1f} %" in b["note"]
+    # squares and rectangles: the plane through the runs with cells up to 0.18 and aspect
+    # ratios up to 2; left out: the h 0.25 squares, the 0.25 x 0.0625 and 0.177 x 0.0625
+    # rectangles (along x across), which lie above the plane
+    fit = ref["cell_fit"]
+    assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
+                                            [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088]]
+    assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625]]
+    assert all(r[-1] > 0.3 for r in fit["outside"][1:])
+    assert fit["A"] < 0.0 < fit["B"]      # finer across: faster; finer along: slower
+    assert fit["limit"] == pytest.approx(5.6174, abs=1e-4)
+    # the plane holds to about 1.3 % of the speed (largest residual 0.065), and leaving out any
+    # one run moves the limit by at most 2.2 %
+    assert fit["max_residual"] < 0.08
+    assert max(abs(v / fit["limit"] - 1.0) for v in fit["loo_limits"]) < 0.03
+    assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
+    assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,
+                                                             rel=1e-12)
+    assert cutting_numerics(cutting_config(tau=0.1))["viscous_band"]["estimated_limit"] is None
     b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
     assert b["speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]

@@ -1,11 +1,12 @@
-"""The reference speeds of :data:`ngvpf.problems.membrane.BAND_SPEEDS`, recomputed from the runs
-that measured them.
+"""The reference speeds of :data:`ngvpf.problems.membrane.BAND_SPEEDS` and
+:data:`~ngvpf.problems.membrane.ELASTIC_CELL_SPEEDS`, recomputed from the runs that measured them.
 
 A reference run takes hours (the viscous h 0.088 band: 8071 s on one thread), and ``results/``
 is not kept, so each run that a table entry rests on keeps its ``config.json``,
 ``summary.json`` and ``crack.csv`` (t, a of the propagation phase) in
-``tests/data/reference_runs/<run>/``.  The table's number must be the mean speed over
-a in [31, 65] of that history, for the configuration that produced it.
+``tests/data/reference_runs/<run>/``.  A table's number must be the mean speed over its window
+(a in [31, 65], or [31, 45] for the cells of the elastic case) of that history, for the
+configuration that produced it, and every stored run must be in a table.
 """
 import json
 from pathlib import Path
@@ -15,7 +16,7 @@ import pytest
 from ngvpf import results
 from ngvpf.measure import speed_over
 from ngvpf.params import run_from_dict
-from ngvpf.problems.membrane import BAND_SPEEDS
+from ngvpf.problems.membrane import BAND_SPEEDS, CELL_WINDOW, ELASTIC_CELL_SPEEDS
 
 RUNS = sorted(p for p in (Path(__file__).parent / "data" / "reference_runs").iterdir()
               if p.is_dir())
@@ -28,14 +29,24 @@ def test_reference_runs_are_stored():
 
 
 @pytest.mark.parametrize("run", RUNS, ids=lambda p: p.name)
-def test_band_speed_is_the_stored_runs(run):
+def test_table_speeds_are_the_stored_runs(run):
     cfg = run_from_dict(json.loads((run / "config.json").read_text()))
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["status"] == "ok" and summary["a_final"] >= 65.0
+    assert summary["status"] == "ok"
     g = cfg.geometry
-    assert g.band_h_across in (None, g.band_h)          # the table holds square cells only
-    key = (g.band_mesh, g.band_diagonal if g.band_mesh == "structured" else None, g.band_h)
     rows = results.read_csv(run / "crack.csv")
-    v = speed_over([r["t"] for r in rows], [r["a"] for r in rows], 31.0, 65.0)
-    # the table gives 4 decimals
-    assert BAND_SPEEDS[cfg.material.tau][key] == pytest.approx(v, abs=5e-5)
+    t, a = [r["t"] for r in rows], [r["a"] for r in rows]
+    across = g.band_h_across if g.band_h_across not in (None, g.band_h) else None
+    checked = 0
+    # the tables give 4 decimals
+    if across is None and summary["a_final"] >= 65.0:
+        key = (g.band_mesh, g.band_diagonal if g.band_mesh == "structured" else None, g.band_h)
+        assert BAND_SPEEDS[cfg.material.tau][key] == pytest.approx(
+            speed_over(t, a, 31.0, 65.0), abs=5e-5)
+        checked += 1
+    if cfg.material.tau == 0.0 and g.band_mesh == "structured" and (g.band_h, across) in \
+            ELASTIC_CELL_SPEEDS:
+        assert ELASTIC_CELL_SPEEDS[(g.band_h, across)] == pytest.approx(
+            speed_over(t, a, *CELL_WINDOW), abs=5e-5)
+        checked += 1
+    assert checked, f"{run.name} is in no table"

@@ -149,6 +149,64 @@ BAND_SPEEDS = {
         ("structured", "alternating", 0.088): 2.4909,
     },
 }
+#: Mean speed over a in [31, 45] of the elastic case (as :data:`BAND_SPEEDS`) on structured
+#: bands with alternating diagonals, squares and rectangles: (band_h, band_h_across) -> speed
+#: (band_h_across ``None``: squares).  The square runs' histories were not kept (stop 13's
+#: notes give these windows); the rectangles' runs are in ``tests/data/reference_runs/``.
+ELASTIC_CELL_SPEEDS = {
+    (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
+    (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
+    (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089,
+}
+#: the window of :data:`ELASTIC_CELL_SPEEDS`
+CELL_WINDOW = (31.0, 45.0)
+#: cells that enter the fit of :func:`cell_limit`: at most this size in both directions (0.7
+#: l_f) and at most this aspect ratio.  Longer cells leave the plane through the others: the
+#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.94
+#: and 0.38 faster than it, so the error is not first order in the sizes there.
+CELL_FIT_MAX_H = 0.18
+CELL_FIT_MAX_ASPECT = 2.0
+
+
+def in_cell_fit(h_across: float, h_along: float) -> bool:
+    """Whether cells ``h_across x h_along`` are in the range of the fit of :func:`cell_limit`
+    (:data:`CELL_FIT_MAX_H`, :data:`CELL_FIT_MAX_ASPECT`)."""
+    aspect = max(h_across / h_along, h_along / h_across)
+    return max(h_across, h_along) <= CELL_FIT_MAX_H and aspect <= CELL_FIT_MAX_ASPECT * (1 + 1e-9)
+
+
+def cell_sizes(geometry) -> tuple[float, float]:
+    """Mean cell size of a structured band across the crack line and along it (above the
+    initial crack): what :func:`ngvpf.measure.linear_limit` is fitted in."""
+    from ..geometry import structured_band_nodes
+    xs, ys = structured_band_nodes(geometry)
+    return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geometry.crack_length]).mean())
+
+
+def cell_limit() -> dict:
+    """The elastic case's mesh limit over a in [31, 45]: the plane ``v0 + A h_across +
+    B h_along`` (:func:`ngvpf.measure.linear_limit`) through the runs of
+    :data:`ELASTIC_CELL_SPEEDS` whose cells are in its range (:func:`in_cell_fit`).  An
+    estimate with an uncertainty of a few per cent (its residuals and ``loo_limits``), not a
+    converged run.
+
+    Squares alone cannot give it: refining across the crack line speeds the crack up (the
+    opening sits in one fully broken column of elements, whose fracture energy grows with its
+    width), refining along it slows it down, so the square sequence creeps up with steps that
+    do not shrink.  Returns the fit (``limit``, ``A``, ``B``, ``residuals``,
+    ``max_residual``, ``loo_limits``), the ``runs`` fitted (``[band_h, band_h_across,
+    h_across, h_along, speed]``), the runs ``outside`` the fit's range (:func:`in_cell_fit`)
+    with their offset from the plane appended, and the ``window``."""
+    runs, outside = [], []
+    for (h, hx), v in ELASTIC_CELL_SPEEDS.items():
+        cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
+        (runs if in_cell_fit(cx, cy) else outside).append([h, hx, cx, cy, v])
+    fit = measure.linear_limit([r[2] for r in runs], [r[3] for r in runs], [r[4] for r in runs])
+    for r in outside:
+        r.append(r[4] - (fit["limit"] + fit["A"] * r[2] + fit["B"] * r[3]))
+    return {**fit, "runs": runs, "outside": outside, "window": list(CELL_WINDOW)}
+
+
 #: what each measured case is
 BAND_CASES = {0.0: "elastic case (lambda_pre 2, chi 15)",
               0.1: "viscous case (lambda_pre 2, chi 15, beta 5, tau 0.1)"}
@@ -178,7 +236,7 @@ def band_reference(tau: float) -> dict:
     return {"case": BAND_CASES[tau], "speed": vs[-1], "band_h": hs[-1],
             "band_mesh": "structured", "band_diagonal": "alternating",
             "is_lower_estimate": lim["rising"], "sequence": [list(p) for p in seq],
-            "extrapolation": ext}
+            "extrapolation": ext, "cell_fit": cell_limit() if tau == 0.0 else None}
 
 
 def _band_against_reference(geometry, tau: float) -> dict:
@@ -199,7 +257,10 @@ def _band_against_reference(geometry, tau: float) -> dict:
     base = (f"{ref['case']}: mean speed over a in [31, 65] on the finest band measured "
             f"(structured, alternating diagonals, h {ref['band_h']:g}) {ref['speed']:.3f}, "
             + ("a lower estimate of the mesh limit (it has risen at every refinement)"
-               if ref["is_lower_estimate"] else "not the mesh limit"))
+               if ref["is_lower_estimate"] else "not the mesh limit")
+            + (f"; squares and rectangles together put the limit at "
+               f"{ref['cell_fit']['limit']:.2f} (a in [31, 45], first order in the cell's "
+               f"width and length)" if ref["cell_fit"] else ""))
     close = [f"{m} h {h:g}" + (f" ({dg})" if dg else "")
              for (m, dg, h), s in sorted(BAND_SPEEDS[tau].items(), key=lambda kv: -kv[0][2])
              if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= BAND_TOLERANCE]
@@ -216,8 +277,15 @@ def _band_against_reference(geometry, tau: float) -> dict:
                 + ("" if abs(off) <= BAND_TOLERANCE else "; within 2 % of it: "
                    + (", ".join(close) if close
                       else f"no band coarser than h {ref['band_h']:g} measured")))
+    fit = ref["cell_fit"]
+    off_lim = None if fit is None or not v else v / fit["limit"] - 1.0
+    if off_lim is not None:
+        # the fit's window is [31, 45]; on the squares the two windows differ by 0.2-0.3 %
+        note += f"; {100 * off_lim:+.1f} % from the estimated limit"
     return {"speed_measured": v, "reference": ref["speed"], "reference_band_h": ref["band_h"],
             "reference_is_lower_estimate": ref["is_lower_estimate"], "offset_from_reference": off,
+            "estimated_limit": fit["limit"] if fit else None,
+            "offset_from_estimated_limit": off_lim,
             "within_2_percent": (None if v is None
                                  else off is not None and abs(off) <= BAND_TOLERANCE),
             "note": note}
