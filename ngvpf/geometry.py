@@ -109,8 +109,9 @@ def structured_band_nodes(geom):
     """Column and row coordinates of the structured band of a membrane.
 
     Columns: ``half_width - band_width .. half_width`` in ``ceil(band_width/h_x)`` equal
-    cells, ``h_x = band_h_across`` (``band_h`` if that is ``None``); rows: ``0 .. crack_length`` and ``crack_length .. height``, each in equal cells of
-    size at most ``band_h`` (so the crack tip ``crack_length`` is a row).
+    cells, ``h_x = band_h_across`` (``band_h`` if that is ``None``); rows: ``0 ..
+    crack_length`` and ``crack_length .. height``, each in equal cells of size at most
+    ``band_h`` (so the crack tip ``crack_length`` is a row).
     """
     W, H, bw, a0, h = geom.half_width, geom.height, geom.band_width, geom.crack_length, geom.band_h
     hx = h if geom.band_h_across is None else geom.band_h_across

@@ -9,8 +9,8 @@ the tearing energy is Gamma = -dF/da over that phase, split into Gamma_v = dD_v/
 Gamma_f = d(W_f + D_d)/da, against eq. (25), 20 (lambda^2 + lambda^-2 - 2) for the half domain.
 
     python studies/cutting.py [--quick] [--out DIR] [--lambda-pre L] [--beta B] [--chi C]
-                              [--tau T] [--band-h H] [--band-mesh free|structured] [--band-h-across HX]
-                              [--order P]
+                              [--tau T] [--band-h H] [--band-mesh free|structured]
+                              [--band-h-across HX] [--order P]
                               [--dt DT] [--a-stop A]
                               [--t-max T]
                               [--insert-viscous frozen|relaxed]

@@ -132,9 +132,11 @@ def test_cutting_input_checks():
         MembraneGeometry(band_width=0.3)
     with pytest.raises(ParameterError, match=r"MembraneGeometry.band_mesh = 'grid' is not one of"):
         MembraneGeometry(band_mesh="grid")
-    with pytest.raises(ParameterError, match=r"band_h_across = 0.1 needs band_mesh = 'structured'"):
+    with pytest.raises(ParameterError,
+                       match=r"band_h_across = 0.1 needs band_mesh = 'structured'"):
         MembraneGeometry(band_h_across=0.1)
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h_across = 0.6 is out of range"):
+    with pytest.raises(ParameterError,
+                       match=r"MembraneGeometry.band_h_across = 0.6 is out of range"):
         MembraneGeometry(band_mesh="structured", band_h_across=0.6)
     with pytest.warns(UserWarning, match=r"band_h_across = 0.4 is coarser than l_f/4"):
         MembraneGeometry(band_mesh="structured", band_h_across=0.4)
@@ -146,9 +148,9 @@ def test_cutting_input_checks():
                                                       (0.25, "alternating", 0.1)])
 def test_structured_band_mesh(band_h, diagonal, across, tmp_path, monkeypatch):
     """The structured band: the band nodes form the grid of ``structured_band_nodes`` (rows at
-    the crack tip, columns ``band_h_across`` wide), every band element is a right triangle of the grid with positive area, the
-    band and netgen's part join conformingly (Euler characteristic 1, P1 reproduces a linear
-    field), and the boundaries have their lengths."""
+    the crack tip, columns ``band_h_across`` wide), every band element is a right triangle of
+    the grid with positive area, the band and netgen's part join conformingly (Euler
+    characteristic 1, P1 reproduces a linear field), and the boundaries have their lengths."""
     import ngsolve as ngs
     from ngvpf.geometry import membrane_mesh, structured_band_nodes
     monkeypatch.setenv("NGVPF_MESH_CACHE", str(tmp_path))
@@ -157,7 +159,8 @@ def test_structured_band_mesh(band_h, diagonal, across, tmp_path, monkeypatch):
                          band_diagonal=diagonal, band_h_across=across)
     mesh = membrane_mesh(g)
     xs, ys = structured_band_nodes(g)
-    assert np.diff(xs).max() <= (across or band_h) + 1e-12 and np.diff(ys).max() <= band_h + 1e-12
+    assert np.diff(xs).max() <= (across or band_h) + 1e-12
+    assert np.diff(ys).max() <= band_h + 1e-12
     # 1.5 / 0.1: 15 columns, not the 6 of squares
     assert len(xs) - 1 == (15 if across else int(np.ceil(1.5 / band_h - 1e-9)))
     assert 5.0 in ys

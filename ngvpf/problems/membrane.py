@@ -298,7 +298,8 @@ def band_numerics(geometry) -> dict:
     g = geometry
     return {"band_h": g.band_h, "band_mesh": g.band_mesh,
             "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else None,
-            "band_h_across": g.band_h_across, "mesh_converged": False, **_band_against_reference(g, 0.0)}
+            "band_h_across": g.band_h_across, "mesh_converged": False,
+            **_band_against_reference(g, 0.0)}
 
 
 def cutting_numerics(config) -> dict:
