@@ -295,14 +295,15 @@ def test_summary_names_non_converged_numerics():
     # rectangles (along x across), which lie above the plane
     fit = ref["cell_fit"]
     assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
-                                            [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088]]
+                                            [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088],
+                                            [0.088, 0.0625]]
     assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625]]
     assert all(r[-1] > 0.3 for r in fit["outside"][1:])
     assert fit["A"] < 0.0 < fit["B"]      # finer across: faster; finer along: slower
-    assert fit["limit"] == pytest.approx(5.6174, abs=1e-4)
-    # the plane holds to about 1.3 % of the speed (largest residual 0.065), and leaving out any
+    assert fit["limit"] == pytest.approx(5.5351, abs=1e-4)
+    # the plane holds to about 1.5 % of the speed (largest residual 0.082), and leaving out any
     # one run moves the limit by at most 2.2 %
-    assert fit["max_residual"] < 0.08
+    assert fit["max_residual"] < 0.09
     assert max(abs(v / fit["limit"] - 1.0) for v in fit["loo_limits"]) < 0.03
     assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
     assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,

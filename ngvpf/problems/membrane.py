@@ -156,14 +156,14 @@ BAND_SPEEDS = {
 ELASTIC_CELL_SPEEDS = {
     (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
     (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
-    (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089,
+    (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089, (0.088, 0.0625): 5.3396,
 }
 #: the window of :data:`ELASTIC_CELL_SPEEDS`
 CELL_WINDOW = (31.0, 45.0)
 #: cells that enter the fit of :func:`cell_limit`: at most this size in both directions (0.7
 #: l_f) and at most this aspect ratio.  Longer cells leave the plane through the others: the
-#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.94
-#: and 0.38 faster than it, so the error is not first order in the sizes there.
+#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.96
+#: and 0.41 faster than it, so the error is not first order in the sizes there.
 CELL_FIT_MAX_H = 0.18
 CELL_FIT_MAX_ASPECT = 2.0
 
