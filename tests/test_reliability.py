@@ -72,21 +72,25 @@ def test_solver_failure_ends_with_failed_summary_and_checkpoint(tmp_path):
 
 
 def test_two_identical_runs_give_identical_summaries(tmp_path):
-    """Single-threaded, a run is reproducible bit for bit.  With NGSolve's task manager the
-    parallel assembly sums in a varying order, so two-thread runs agree to round-off only (a
-    CI run measured a relative difference of 6e-15 in the final stress); 1e-10 bounds that
-    with room for its growth over the run's steps, and still fails on any real difference."""
+    """Two identical runs agree to round-off.  With NGSolve's task manager the parallel
+    assembly sums in a varying order (a CI run measured a relative difference of 6e-15 in the
+    final stress of two-thread runs).  Single-threaded runs were taken to agree bit for bit, but
+    in one process they do not always: in about one test in three here two one-thread runs
+    differed by 6e-15 in the final stress, and by 8e-15 in the ledger's energies already at
+    the first step, before any solver decision (cause not found: a reduction that is not
+    bit-reproducible).  1e-10 bounds both with room for growth over the run's steps, and
+    still fails on any real difference; counts and strings must be equal."""
     a = run(relax_cfg(), tmp_path / "a", threads=1).summary
     b = run(relax_cfg(), tmp_path / "b", threads=1).summary
     c = run(relax_cfg(), tmp_path / "c", threads=2).summary
     for k in a:
         if k in MACHINE_KEYS:
             continue
-        assert a[k] == b[k], k
-        if isinstance(a[k], float):
-            assert c[k] == pytest.approx(a[k], rel=1e-10, abs=1e-300), k
-        else:
-            assert c[k] == a[k], k
+        for other in (b, c):
+            if isinstance(a[k], float):
+                assert other[k] == pytest.approx(a[k], rel=1e-10, abs=1e-300), k
+            else:
+                assert other[k] == a[k], k
 
 
 def test_output_directory_guards(tmp_path):
