@@ -100,8 +100,8 @@ def _reference(tau):
 #: where it comes from)
 REFERENCE_SPEEDS = {tau: _reference(tau) for tau in (0.0, 0.1)}
 #: the mesh limit estimated from squares and rectangles, where measured: tau -> speed
-ESTIMATED_LIMITS = {tau: band_reference(tau)["cell_fit"]["limit"] for tau in (0.0, 0.1)
-                    if band_reference(tau)["cell_fit"]}
+ESTIMATED_LIMITS = {tau: fit["limit"] for tau in (0.0, 0.1)
+                    if (fit := band_reference(tau)["cell_fit"]) is not None}
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)
 

@@ -111,8 +111,7 @@ def main(argv=None):
         rows.append({"case": name, "sequence": seq, "value": val,
                      "band_h": g.band_h, "band_mesh": g.band_mesh,
                      "band_h_across": g.band_h_across, "cell_across": cx, "cell_along": cy,
-                     "band_diagonal": (cfg.geometry.band_diagonal
-                                       if cfg.geometry.band_mesh == "structured" else ""),
+                     "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else "",
                      "dd_target": cfg.solver.dd_target,
                      "time_scheme": cfg.solver.time_scheme,
                      "steady_speed": s.get("steady_speed"),

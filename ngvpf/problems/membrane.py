@@ -21,7 +21,7 @@ import numpy as np
 import ngsolve as ngs
 
 from .. import energies, measure
-from ..geometry import membrane_mesh
+from ..geometry import membrane_mesh, structured_band_nodes
 from ..kinematics import MembraneKinematics
 from ..model import PhaseFieldModel
 from ..params import Discretisation, Material, MembraneGeometry, Solver
@@ -178,7 +178,6 @@ def in_cell_fit(h_across: float, h_along: float) -> bool:
 def cell_sizes(geometry) -> tuple[float, float]:
     """Mean cell size of a structured band across the crack line and along it (above the
     initial crack): what :func:`ngvpf.measure.linear_limit` is fitted in."""
-    from ..geometry import structured_band_nodes
     xs, ys = structured_band_nodes(geometry)
     return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geometry.crack_length]).mean())
 
