@@ -1,18 +1,32 @@
-"""Cost of one coupled Newton iteration against the number of dofs, for several band sizes.
+"""Cost of a coupled Newton iteration, and of a propagation step, against the number of dofs,
+for several band sizes.
 
-The membrane of the cutting runs (P1, default solver settings, tau = 0.1, beta = 5) is put
-in the pre-stretched state lambda = 2 with the cut (d = 1 on y <= 10) and the viscous flow
-switched on; then the pieces of a propagation step are timed, each repeated and the median
-taken: assembly of the coupled (u, d) Hessian and residual, its sparse Cholesky factorisation
-(numeric, the symbolic analysis reused as in the runs) and solve, and the Cv update at the
-quadrature points.  A propagation step costs about ``newton_per_step`` such iterations (2-4 in
-the cutting runs, see their summaries), so the fitted exponent of the per-iteration cost is
-the exponent of the cost per step.  Target (issue 6): no faster than dofs^1.2.
+**Per iteration** (the default): the membrane of the cutting runs (P1, default solver
+settings, tau = 0.1, beta = 5) is put in the pre-stretched state lambda = 2 with the cut (d = 1
+on y <= 10) and the viscous flow switched on; then the pieces of a propagation step are timed,
+each repeated and the median taken: assembly of the coupled (u, d) Hessian and residual, its
+sparse Cholesky factorisation (numeric, the symbolic analysis reused as in the runs) and
+solve, and the Cv update at the quadrature points.
+
+**Per step** (``--steps``): a step costs ``newton_per_step`` iterations, and that number may
+grow with refinement, so the per-iteration exponent is only a lower bound of the per-step
+one.  ``--steps`` runs the real cutting run (default configuration, the given band sizes and
+``--taus``) from the start until the tip reaches ``STEP_WINDOW[1]``, and takes the figures over
+the propagation steps whose tip lies in ``STEP_WINDOW``: median wall time per step, Newton
+iterations per step, wall time per iteration (their ratio), and the fitted exponents of each
+against dofs.  The window starts where the Newton count has settled (on the default band: 1.9
+per step at a = 12-14, 2.9 from a = 25 on, as far as a = 90).  Each run is kept in
+``DIR/steps_tau<T>_h<H>/`` (config, history, summary) and reused when present.
+
+Target (issue 6): cost per step growing no faster than dofs^1.2.
 
     OPENBLAS_NUM_THREADS=1 python bench/scaling.py [--band-h 0.5,0.25,0.177,0.125,0.1]
         [--repeat 5] [--threads N] [--out DIR]
+    OPENBLAS_NUM_THREADS=1 python bench/scaling.py --steps [--band-h 0.25,0.177,0.125,0.1]
+        [--taus 0,0.1] [--threads N] [--out DIR]
 
-Writes ``DIR/scaling.json`` and ``DIR/scaling.png`` (log-log, with the fitted slopes).
+Writes ``DIR/scaling.json`` and ``DIR/scaling.png`` (log-log, with the fitted slopes); with
+``--steps``, ``DIR/scaling_steps.json`` and ``DIR/scaling_steps.png``.
 """
 from __future__ import annotations
 
@@ -34,7 +48,13 @@ import numpy as np  # noqa: E402
 from cutting import cutting_config  # noqa: E402
 from ngvpf import plots, results  # noqa: E402
 from ngvpf.problems.membrane import MembraneProblem  # noqa: E402
-from ngvpf.runner import task_manager  # noqa: E402
+from ngvpf.runner import run, task_manager  # noqa: E402
+from ngvpf.study import finished_run  # noqa: E402
+
+#: crack lengths between which the per-step figures are taken (see the module docstring)
+STEP_WINDOW = (25.0, 31.0)
+#: fewest propagation steps in the window for a per-step figure
+MIN_WINDOW_STEPS = 10
 
 
 def median_time(fn, repeat):
@@ -93,16 +113,121 @@ def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
 
 
 def fit_slope(x, y):
+    """Exponent p of the least-squares fit y = c x^p (in log-log)."""
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def step_config(band_h, tau, window=STEP_WINDOW, quick=False):
+    """The default cutting run at band ``band_h``, ended when the tip reaches ``window[1]``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
+        cfg = cutting_config(tau=tau, band_h=band_h, quick=quick)
+    return cfg.replace(loading=cfg.loading.replace(a_stop=window[1]))
+
+
+def step_figures(history, window=STEP_WINDOW):
+    """Cost figures of the propagation steps of ``history`` whose tip lies in ``window``.
+
+    Returns the number of steps, the median wall time per step (and of its assembly and
+    factorisation/solve parts), the mean Newton iterations per step and the wall time per
+    iteration, sum(t_wall) / sum(newton).  Raises ``ValueError`` with fewer than
+    :data:`MIN_WINDOW_STEPS` such steps (the run did not reach the window, or the window is
+    too short to say anything)."""
+    rows = [r for r in history
+            if r["phase"] == "propagation" and window[0] <= float(r["a"]) <= window[1]]
+    if len(rows) < MIN_WINDOW_STEPS:
+        raise ValueError(f"only {len(rows)} propagation steps with the tip in a = {window}; "
+                         f"at least {MIN_WINDOW_STEPS} are needed for a per-step figure")
+    col = {k: np.array([float(r[k]) for r in rows])
+           for k in ("t_wall", "newton", "t_assembly", "t_factorisation")}
+    return {"window_steps": len(rows),
+            "t_step_s": float(np.median(col["t_wall"])),
+            "t_step_assembly_s": float(np.median(col["t_assembly"])),
+            "t_step_factorisation_s": float(np.median(col["t_factorisation"])),
+            "newton_per_step": float(col["newton"].mean()),
+            "t_per_newton_s": float(col["t_wall"].sum() / col["newton"].sum())}
+
+
+def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=False):
+    """Per-step figures (:func:`step_figures`) of the real cutting run at band ``band_h``,
+    run into ``out`` (or read from it if a finished run of the same configuration is there)."""
+    cfg = step_config(band_h, tau, window, quick)
+    done = finished_run(out.parent, cfg, free=())
+    if done is not None:
+        history = results.read_csv(done / "history.csv")
+        summary = results.read_json(done / "summary.json")
+    else:
+        res = run(cfg, out, overwrite=True, threads=threads)
+        history, summary = res.history, res.summary
+    dofs = summary["dofs"]
+    return {"band_h": band_h, "tau": tau, "dofs": dofs["u"] + dofs["d"], "dofs_u": dofs["u"],
+            "run_dir": str(out if done is None else done), "reused": done is not None,
+            **step_figures(history, window)}
+
+
+def step_exponents(rows):
+    """Fitted exponents against dofs of the per-step figures of ``rows`` (one case)."""
+    n = np.array([r["dofs"] for r in rows], dtype=float)
+    return {k: fit_slope(n, [r[k] for r in rows])
+            for k in ("t_step_s", "newton_per_step", "t_per_newton_s")}
+
+
+def main_steps(a):
+    taus = [float(v) for v in a.taus.split(",")]
+    hs = [float(v) for v in a.band_h.split(",")]
+    if len(hs) < 3:
+        raise SystemExit(f"--band-h: at least three band sizes are needed for a fitted "
+                         f"exponent, got {len(hs)}")
+    window = tuple(float(v) for v in a.window.split(","))
+    if len(window) != 2 or not window[0] < window[1]:
+        raise SystemExit(f"--window: two crack lengths A0 < A1 are needed, got {a.window!r}")
+    cases = {}
+    for tau in taus:
+        rows = []
+        for h in hs:
+            row = measure_steps(h, tau, a.out / f"steps_tau{tau:g}_h{h:g}", a.threads,
+                                window, a.quick)
+            rows.append(row)
+            print(f"tau {tau:g}, band h {h:6.3f}: dofs {row['dofs']:7d}  "
+                  f"{row['window_steps']:4d} steps in a = {window}  "
+                  f"{1e3 * row['t_step_s']:8.1f} ms/step (assembly "
+                  f"{1e3 * row['t_step_assembly_s']:.1f}, factor/solve "
+                  f"{1e3 * row['t_step_factorisation_s']:.1f})  Newton/step "
+                  f"{row['newton_per_step']:.2f}  {1e3 * row['t_per_newton_s']:.1f} ms/iteration"
+                  + ("  (reused)" if row["reused"] else ""), flush=True)
+        slopes = step_exponents(rows)
+        cases[f"{tau:g}"] = {"tau": tau, "rows": rows, "exponents": slopes}
+        print(f"tau {tau:g}: fitted exponents (~ dofs^p): per step {slopes['t_step_s']:.2f}, "
+              f"Newton per step {slopes['newton_per_step']:.2f}, per iteration "
+              f"{slopes['t_per_newton_s']:.2f}; target: per step <= 1.2", flush=True)
+    a.out.mkdir(parents=True, exist_ok=True)
+    results.write_json(a.out / "scaling_steps.json",
+                       {"threads": a.threads, "window": list(window), "quick": a.quick,
+                        "cases": cases})
+    plots.scaling_steps(cases, a.out / "scaling_steps.png")
+    print(f"-> {a.out / 'scaling_steps.json'}, {a.out / 'scaling_steps.png'}")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--band-h", default="0.5,0.25,0.177,0.125,0.1")
+    ap.add_argument("--band-h", default=None,
+                    help="band sizes (default 0.5,0.25,0.177,0.125,0.1; --steps: "
+                         "0.25,0.177,0.125,0.1)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("results") / "bench_scaling")
+    ap.add_argument("--steps", action="store_true",
+                    help="time real propagation steps instead of one iteration")
+    ap.add_argument("--taus", default="0,0.1", help="--steps: the cases (tau)")
+    ap.add_argument("--window", default=",".join(f"{v:g}" for v in STEP_WINDOW),
+                    help="--steps: crack lengths A0,A1 of the steps timed")
+    ap.add_argument("--quick", action="store_true",
+                    help="--steps on the reduced specimen (a test of the bench, not a figure)")
     a = ap.parse_args(argv)
+    if a.steps:
+        a.band_h = a.band_h or "0.25,0.177,0.125,0.1"
+        return main_steps(a)
+    a.band_h = a.band_h or "0.5,0.25,0.177,0.125,0.1"
     rows = []
     with task_manager(a.threads):
         for h in (float(v) for v in a.band_h.split(",")):

@@ -142,6 +142,12 @@ def sequence_limit(h, q) -> dict:
     return {**out, "rising": rising, "lower_estimate": q[-1] if rising else None}
 
 
+#: least spread (max / min) of the cells' aspect ratios for :func:`linear_limit`: the cells of
+#: a structured band of "squares" differ from square by up to 6 % (0.167 x 0.177 at band_h
+#: 0.177), the rectangles measured by a factor 2-4
+MIN_ASPECT_SPREAD = 1.25
+
+
 def linear_limit(h_across, h_along, q) -> dict:
     """Mesh limit of runs on rectangular cells ``h_across x h_along`` from the least-squares
     fit ``q = q0 + A h_across + B h_along`` (first order in each size).
@@ -152,15 +158,21 @@ def linear_limit(h_across, h_along, q) -> dict:
     ``max_residual`` and, from four runs on, ``loo_limits``: the limit with each run left out in
     turn (``None`` where the rest do not determine it), whose range shows how much the limit
     rests on any one run.  Raises ``ValueError`` for fewer than three runs or sizes that do not
-    determine the three coefficients (all cells of one aspect ratio)."""
+    determine the three coefficients: all cells of about one aspect ratio (within a factor
+    :data:`MIN_ASPECT_SPREAD`: the "squares" of a structured band are not exactly square, and
+    a plane through near-squares would separate ``A`` from ``B`` on their few per cent of
+    aspect difference, i.e. on noise)."""
     hx, hy, q = (np.asarray(v, float) for v in (h_across, h_along, q))
     if not hx.shape == hy.shape == q.shape or hx.ndim != 1:
         raise ValueError("linear_limit: h_across, h_along and q must be 1-d of one length")
     m = np.column_stack([np.ones_like(hx), hx, hy])
-    if len(q) < 3 or np.linalg.matrix_rank(m, tol=1e-9 * max(1.0, np.abs(m).max())) < 3:
+    aspect = hx / hy
+    if len(q) < 3 or np.linalg.matrix_rank(m, tol=1e-9 * max(1.0, np.abs(m).max())) < 3 \
+            or aspect.max() / aspect.min() < MIN_ASPECT_SPREAD:
         cells = [(round(x, 4), round(y, 4)) for x, y in zip(hx.tolist(), hy.tolist())]
         raise ValueError(f"linear_limit: {len(q)} runs with cells {cells} do not determine q0, "
-                         f"A and B (at least three runs, not all of one aspect ratio)")
+                         f"A and B (at least three runs, with aspect ratios h_across/h_along "
+                         f"spanning a factor {MIN_ASPECT_SPREAD:g} or more)")
     (q0, A, B), *_ = np.linalg.lstsq(m, q, rcond=None)
     res = q - m @ np.array([q0, A, B])
     out = {"limit": float(q0), "A": float(A), "B": float(B),

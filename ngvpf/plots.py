@@ -334,3 +334,24 @@ def scaling(rows, slopes: dict, path):
     ax.set_ylabel("time [s]")
     ax.legend(fontsize=8)
     _done(fig, path)
+
+
+def scaling_steps(cases: dict, path):
+    """Wall time per propagation step and per Newton iteration against dofs, log-log, one
+    colour per case, with the fitted exponents and a dofs^1.2 line from each case's coarsest
+    band (bench, ``--steps``).  ``cases[name] = {"tau", "rows", "exponents"}``."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for i, c in enumerate(cases.values()):
+        rows, p = c["rows"], c["exponents"]
+        n = np.array([r["dofs"] for r in rows], dtype=float)
+        col = f"C{i}"
+        ax.loglog(n, [r["t_step_s"] for r in rows], "o-", color=col,
+                  label=f"tau {c['tau']:g}: per step (p = {p['t_step_s']:.2f})")
+        ax.loglog(n, [r["t_per_newton_s"] for r in rows], "s--", color=col, mfc="none",
+                  label=f"tau {c['tau']:g}: per iteration (p = {p['t_per_newton_s']:.2f})")
+        ax.loglog(n, rows[0]["t_step_s"] * (n / n[0]) ** 1.2, ":", color=col, lw=0.8,
+                  label="dofs^1.2" if i == 0 else None)
+    ax.set_xlabel("dofs (u + d)")
+    ax.set_ylabel("wall time [s]")
+    ax.legend(fontsize=7)
+    _done(fig, path)

@@ -48,7 +48,7 @@ STRUCTURED_H = (0.25, 0.177, 0.125, 0.088)
 STRUCTURED_A_STOP = 65.0
 #: rectangles (band_h along, band_h_across across) and the crack length their runs stop at
 RECTANGLES = ((0.25, 0.0625), (0.125, 0.0625), (0.0625, 0.125), (0.177, 0.0625),
-              (0.125, 0.088), (0.088, 0.0625))
+              (0.125, 0.088), (0.088, 0.0625), (0.177, 0.1))
 CELLS_A_STOP = 45.0
 
 

@@ -39,3 +39,73 @@ def test_bench_cutting_quick_reports_every_figure(tmp_path):
     assert rows["structured"]["cost_ratio_to_first"] == pytest.approx(
         rows["structured"]["propagation_cost_s"] / rows["default"]["propagation_cost_s"])
     assert rows["structured"]["dofs_u"] != rows["default"]["dofs_u"]    # another mesh
+
+
+def _scaling_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_scaling", ROOT / "bench" / "scaling.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_scaling_step_figures_and_exponents():
+    """The per-step figures take only the propagation steps with the tip in the window, and
+    the fitted exponents recover a known power law; too few steps are refused."""
+    sc = _scaling_module()
+    hist = [{"phase": "insert", "a": 26.0, "t_wall": 99.0, "newton": 9, "t_assembly": 9.0,
+             "t_factorisation": 9.0}]
+    hist += [{"phase": "propagation", "a": a, "t_wall": 50.0, "newton": 20,
+              "t_assembly": 9.0, "t_factorisation": 9.0} for a in (20.0, 24.9, 31.1)]
+    inside = [{"phase": "propagation", "a": 25.0 + 0.5 * i, "t_wall": 1.0 + 0.1 * i,
+               "newton": 2 + i % 2, "t_assembly": 0.4, "t_factorisation": 0.3 + 0.01 * i}
+              for i in range(13)]                              # a = 25 ... 31, both ends in
+    f = sc.step_figures(hist + inside, (25.0, 31.0))
+    assert f["window_steps"] == 13
+    assert f["t_step_s"] == pytest.approx(1.6)                 # median of 1.0 ... 2.2
+    assert f["t_step_assembly_s"] == pytest.approx(0.4)
+    assert f["t_step_factorisation_s"] == pytest.approx(0.36)
+    assert f["newton_per_step"] == pytest.approx(32 / 13)      # seven 2s and six 3s
+    assert f["t_per_newton_s"] == pytest.approx(sum(r["t_wall"] for r in inside) / 32)
+    with pytest.raises(ValueError, match="only 9 propagation steps"):
+        sc.step_figures(hist + inside[:9], (25.0, 31.0))
+    rows = [{"dofs": n, "t_step_s": 2e-5 * n ** 1.3, "newton_per_step": 0.1 * n ** 0.5,
+             "t_per_newton_s": 2e-4 * n ** 0.8} for n in (15000, 30000, 60000)]
+    p = sc.step_exponents(rows)
+    assert p["t_step_s"] == pytest.approx(1.3)
+    assert p["newton_per_step"] == pytest.approx(0.5)
+    assert p["t_per_newton_s"] == pytest.approx(0.8)
+
+
+@pytest.mark.slow
+def test_scaling_steps_quick_runs_and_reuses(tmp_path):
+    """``bench/scaling.py --steps`` on the reduced specimen: real runs at three band sizes,
+    the figures and exponents in the JSON, and a second invocation that reuses the runs and
+    reports the same figures; two band sizes are refused (no fitted exponent)."""
+    out = tmp_path / "scaling"
+    cmd = [sys.executable, str(ROOT / "bench" / "scaling.py"), "--steps", "--quick",
+           "--band-h", "0.25,0.2,0.177", "--taus", "0", "--window", "7,10", "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rep = json.loads((out / "scaling_steps.json").read_text())
+    case = rep["cases"]["0"]
+    assert rep["window"] == [7.0, 10.0] and rep["quick"] is True
+    assert [r["band_h"] for r in case["rows"]] == [0.25, 0.2, 0.177]
+    dofs = [r["dofs"] for r in case["rows"]]
+    assert dofs == sorted(dofs) and len(set(dofs)) == 3
+    for r in case["rows"]:
+        assert r["window_steps"] >= 10 and not r["reused"]
+        assert r["newton_per_step"] >= 1.0
+        assert 0 < r["t_step_assembly_s"] + r["t_step_factorisation_s"] <= 1.5 * r["t_step_s"]
+    # a step costs newton_per_step iterations: the exponents add up (up to the median/mean mix)
+    p = case["exponents"]
+    assert p["t_step_s"] == pytest.approx(p["newton_per_step"] + p["t_per_newton_s"], abs=0.3)
+    assert (out / "scaling_steps.png").stat().st_size > 0
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and again.stdout.count("(reused)") == 3
+    rep2 = json.loads((out / "scaling_steps.json").read_text())
+    assert [r["t_step_s"] for r in rep2["cases"]["0"]["rows"]] == [
+        r["t_step_s"] for r in case["rows"]]
+    two = subprocess.run(cmd[:5] + ["0.25,0.2"] + cmd[6:], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert two.returncode != 0 and "at least three band sizes" in two.stderr

@@ -85,6 +85,10 @@ def test_linear_limit_separates_the_two_sizes():
         linear_limit([0.25, 0.177, 0.125], [0.25, 0.177, 0.125], [4.6, 4.9, 5.0])
     with pytest.raises(ValueError, match="do not determine"):
         linear_limit(hx[:2], hy[:2], q[:2])
+    # the cells of structured "squares" (0.177, 0.125, 0.088) are a few per cent off square:
+    # a plane through them alone is determined only by that noise, and is refused too
+    with pytest.raises(ValueError, match="spanning a factor 1.25"):
+        linear_limit([0.1667, 0.125, 0.0870], [0.1768, 0.125, 0.0880], [2.46, 2.48, 2.50])
     q[1] += 0.1
     fit = linear_limit(hx, hy, q)
     assert fit["max_residual"] > 0.01
@@ -296,19 +300,33 @@ def test_summary_names_non_converged_numerics():
     fit = ref["cell_fit"]
     assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
                                             [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088],
-                                            [0.088, 0.0625]]
+                                            [0.088, 0.0625], [0.177, 0.1]]
     assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625]]
     assert all(r[-1] > 0.3 for r in fit["outside"][1:])
     assert fit["A"] < 0.0 < fit["B"]      # finer across: faster; finer along: slower
-    assert fit["limit"] == pytest.approx(5.5351, abs=1e-4)
-    # the plane holds to about 1.5 % of the speed (largest residual 0.082), and leaving out any
-    # one run moves the limit by at most 2.2 %
+    assert fit["limit"] == pytest.approx(5.5063, abs=1e-4)
+    # the plane holds to about 1.6 % of the speed (largest residual 0.086), and leaving out any
+    # one run moves the limit by at most 2.0 %
     assert fit["max_residual"] < 0.09
     assert max(abs(v / fit["limit"] - 1.0) for v in fit["loo_limits"]) < 0.03
     assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
     assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,
                                                              rel=1e-12)
-    assert cutting_numerics(cutting_config(tau=0.1))["viscous_band"]["estimated_limit"] is None
+    # the viscous case (stop 17): squares 0.177, 0.125, 0.088 and rectangles 0.125 x 0.0625
+    # over [31, 45]; the same signs as in the elastic case, about an eighth of the size
+    vf = band_reference(0.1)["cell_fit"]
+    assert [r[:2] for r in vf["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
+                                           [0.125, 0.0625]]
+    assert vf["A"] < 0.0 < vf["B"] and vf["limit"] == pytest.approx(2.5432, abs=1e-4)
+    # four runs for three coefficients: residuals up to 0.0043 (0.2 %); leaving out a square
+    # moves the limit by at most 0.7 %; without the one rectangle, the near-squares left do not
+    # determine the plane
+    assert vf["max_residual"] < 0.005 and vf["loo_limits"][3] is None
+    assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"][:3]) < 0.01
+    vb = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
+    assert vb["estimated_limit"] == vf["limit"]
+    assert vb["offset_from_estimated_limit"] == pytest.approx(2.3116 / vf["limit"] - 1.0,
+                                                              rel=1e-12)
     b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
     assert b["speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
@@ -318,6 +336,15 @@ def test_summary_names_non_converged_numerics():
     b = cutting_numerics(cutting_config(band_mesh="structured", band_h_across=0.125))["band"]
     assert b["speed_measured"] is None and b["band_h_across"] == 0.125
     assert "h 0.25 (0.125 across) has not been measured" in b["note"]
+    # rectangles measured over the fit's window only are quoted with that window and set
+    # against the estimated limit (not against the [31, 65] reference)
+    b = cutting_numerics(cutting_config(band_mesh="structured", band_h=0.125,
+                                        band_h_across=0.088))["band"]
+    assert b["speed_measured"] is None and b["speed_measured_cell_window"] == 5.4089
+    assert "(0.088 across) gives 5.409 over a in [31, 45]" in b["note"]
+    assert b["offset_from_estimated_limit"] == pytest.approx(5.4089 / fit["limit"] - 1.0,
+                                                             rel=1e-12)
+    assert b["offset_from_reference"] is None and b["within_2_percent"] is None
     # the elastic steps grow: 0.356, 0.101, 0.136, so the finest three give no limit; the
     # viscous finest three (2.4553, 2.4774, 2.4909) extrapolate to 2.512 at observed order 1.4
     # (the three coarser ones gave 2.482 at order 5.2, which h 0.088 overshot)

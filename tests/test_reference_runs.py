@@ -1,11 +1,11 @@
 """The reference speeds of :data:`ngvpf.problems.membrane.BAND_SPEEDS` and
-:data:`~ngvpf.problems.membrane.ELASTIC_CELL_SPEEDS`, recomputed from the runs that measured them.
+:data:`~ngvpf.problems.membrane.CELL_SPEEDS`, recomputed from the runs that measured them.
 
 A reference run takes hours (the viscous h 0.088 band: 8071 s on one thread), and ``results/``
 is not kept, so each run that a table entry rests on keeps its ``config.json``,
 ``summary.json`` and ``crack.csv`` (t, a of the propagation phase) in
 ``tests/data/reference_runs/<run>/``.  A table's number must be the mean speed over its window
-(a in [31, 65], or [31, 45] for the cells of the elastic case) of that history, for the
+(a in [31, 65], or [31, 45] for the squares and rectangles of the cell fit) of that history, for the
 configuration that produced it, and every stored run must be in a table.
 """
 import json
@@ -16,7 +16,7 @@ import pytest
 from ngvpf import results
 from ngvpf.measure import speed_over
 from ngvpf.params import run_from_dict
-from ngvpf.problems.membrane import BAND_SPEEDS, CELL_WINDOW, ELASTIC_CELL_SPEEDS
+from ngvpf.problems.membrane import BAND_SPEEDS, CELL_SPEEDS, CELL_WINDOW
 
 RUNS = sorted(p for p in (Path(__file__).parent / "data" / "reference_runs").iterdir()
               if p.is_dir())
@@ -44,9 +44,9 @@ def test_table_speeds_are_the_stored_runs(run):
         assert BAND_SPEEDS[cfg.material.tau][key] == pytest.approx(
             speed_over(t, a, 31.0, 65.0), abs=5e-5)
         checked += 1
-    if cfg.material.tau == 0.0 and g.band_mesh == "structured" and (g.band_h, across) in \
-            ELASTIC_CELL_SPEEDS:
-        assert ELASTIC_CELL_SPEEDS[(g.band_h, across)] == pytest.approx(
+    cells = CELL_SPEEDS.get(cfg.material.tau, {})
+    if g.band_mesh == "structured" and (g.band_h, across) in cells:
+        assert cells[(g.band_h, across)] == pytest.approx(
             speed_over(t, a, *CELL_WINDOW), abs=5e-5)
         checked += 1
     assert checked, f"{run.name} is in no table"

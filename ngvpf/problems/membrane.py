@@ -149,21 +149,29 @@ BAND_SPEEDS = {
         ("structured", "alternating", 0.088): 2.4909,
     },
 }
-#: Mean speed over a in [31, 45] of the elastic case (as :data:`BAND_SPEEDS`) on structured
-#: bands with alternating diagonals, squares and rectangles: (band_h, band_h_across) -> speed
-#: (band_h_across ``None``: squares).  The square runs' histories were not kept (stop 13's
-#: notes give these windows); the rectangles' runs are in ``tests/data/reference_runs/``.
-ELASTIC_CELL_SPEEDS = {
-    (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
-    (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
-    (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089, (0.088, 0.0625): 5.3396,
+#: Mean speed over a in [31, 45] (:data:`CELL_WINDOW`) on structured bands with alternating
+#: diagonals, squares and rectangles, for the cases of :data:`BAND_SPEEDS`: tau ->
+#: {(band_h, band_h_across): speed} (band_h_across ``None``: squares).  The elastic square runs'
+#: histories were not kept (stop 13's notes give these windows); every other run is in
+#: ``tests/data/reference_runs/``.
+CELL_SPEEDS = {
+    0.0: {
+        (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
+        (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
+        (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089, (0.088, 0.0625): 5.3396,
+        (0.177, 0.1): 5.6304,
+    },
+    0.1: {
+        (0.177, None): 2.4619, (0.125, None): 2.4835, (0.088, None): 2.4966,
+        (0.125, 0.0625): 2.5482,
+    },
 }
-#: the window of :data:`ELASTIC_CELL_SPEEDS`
+#: the window of :data:`CELL_SPEEDS`
 CELL_WINDOW = (31.0, 45.0)
 #: cells that enter the fit of :func:`cell_limit`: at most this size in both directions (0.7
 #: l_f) and at most this aspect ratio.  Longer cells leave the plane through the others: the
-#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.96
-#: and 0.41 faster than it, so the error is not first order in the sizes there.
+#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.86
+#: and 0.36 faster than it, so the error is not first order in the sizes there.
 CELL_FIT_MAX_H = 0.18
 CELL_FIT_MAX_ASPECT = 2.0
 
@@ -182,24 +190,29 @@ def cell_sizes(geometry) -> tuple[float, float]:
     return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geometry.crack_length]).mean())
 
 
-def cell_limit() -> dict:
-    """The elastic case's mesh limit over a in [31, 45]: the plane ``v0 + A h_across +
+def cell_limit(tau: float = 0.0) -> dict | None:
+    """The mesh limit of the case ``tau`` over a in [31, 45]: the plane ``v0 + A h_across +
     B h_along`` (:func:`ngvpf.measure.linear_limit`) through the runs of
-    :data:`ELASTIC_CELL_SPEEDS` whose cells are in its range (:func:`in_cell_fit`).  An
-    estimate with an uncertainty of a few per cent (its residuals and ``loo_limits``), not a
-    converged run.
+    :data:`CELL_SPEEDS` whose cells are in its range (:func:`in_cell_fit`); ``None`` while
+    fewer than three such runs, or squares only, are measured.  An estimate with an
+    uncertainty of a few per cent (its residuals and ``loo_limits``), not a converged run.
 
-    Squares alone cannot give it: refining across the crack line speeds the crack up (the
-    opening sits in one fully broken column of elements, whose fracture energy grows with its
-    width), refining along it slows it down, so the square sequence creeps up with steps that
-    do not shrink.  Returns the fit (``limit``, ``A``, ``B``, ``residuals``,
-    ``max_residual``, ``loo_limits``), the ``runs`` fitted (``[band_h, band_h_across,
-    h_across, h_along, speed]``), the runs ``outside`` the fit's range (:func:`in_cell_fit`)
-    with their offset from the plane appended, and the ``window``."""
+    Squares alone cannot give it: in the elastic case refining across the crack line speeds
+    the crack up (the opening sits in one fully broken column of elements, whose fracture
+    energy grows with its width), refining along it slows it down, so the square sequence
+    creeps up with steps that do not shrink.  Returns the fit (``limit``, ``A``, ``B``,
+    ``residuals``, ``max_residual``, ``loo_limits``), the ``runs`` fitted (``[band_h,
+    band_h_across, h_across, h_along, speed]``), the runs ``outside`` the fit's range
+    (:func:`in_cell_fit`) with their offset from the plane appended, and the ``window``."""
+    if tau not in CELL_SPEEDS:
+        raise ValueError(f"cell_limit: tau = {tau!r} is not a measured case; measured: "
+                         f"{sorted(CELL_SPEEDS)}")
     runs, outside = [], []
-    for (h, hx), v in ELASTIC_CELL_SPEEDS.items():
+    for (h, hx), v in CELL_SPEEDS[tau].items():
         cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
         (runs if in_cell_fit(cx, cy) else outside).append([h, hx, cx, cy, v])
+    if len(runs) < 3 or all(r[1] in (None, r[0]) for r in runs):
+        return None
     fit = measure.linear_limit([r[2] for r in runs], [r[3] for r in runs], [r[4] for r in runs])
     for r in outside:
         r.append(r[4] - (fit["limit"] + fit["A"] * r[2] + fit["B"] * r[3]))
@@ -235,7 +248,7 @@ def band_reference(tau: float) -> dict:
     return {"case": BAND_CASES[tau], "speed": vs[-1], "band_h": hs[-1],
             "band_mesh": "structured", "band_diagonal": "alternating",
             "is_lower_estimate": lim["rising"], "sequence": [list(p) for p in seq],
-            "extrapolation": ext, "cell_fit": cell_limit() if tau == 0.0 else None}
+            "extrapolation": ext, "cell_fit": cell_limit(tau)}
 
 
 def _band_against_reference(geometry, tau: float) -> dict:
@@ -249,6 +262,9 @@ def _band_against_reference(geometry, tau: float) -> dict:
     ref_geom = MembraneGeometry()
     paper = all(getattr(g, k) == getattr(ref_geom, k) for k in g.to_dict() if k not in band_fields)
     v = BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h)) if paper and across is None else None
+    # squares and rectangles over the window of the cell fit
+    cell_v = (CELL_SPEEDS.get(tau, {}).get((g.band_h, across))
+              if paper and g.band_mesh == "structured" and diag == "alternating" else None)
     ref = band_reference(tau)
     off = None if v is None or v == 0.0 else v / ref["speed"] - 1.0
     what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"\
@@ -265,6 +281,9 @@ def _band_against_reference(geometry, tau: float) -> dict:
              if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= BAND_TOLERANCE]
     if not paper:
         note = f"{base}; this specimen (not the paper's) has not been measured"
+    elif v is None and cell_v is not None:
+        note = (f"{base}; the {what} gives {cell_v:.3f} over a in [{CELL_WINDOW[0]:g}, "
+                f"{CELL_WINDOW[1]:g}] (not run to a = 65)")
     elif v is None:
         note = f"{base}; the {what} has not been measured"
     elif v == 0.0:
@@ -277,11 +296,14 @@ def _band_against_reference(geometry, tau: float) -> dict:
                    + (", ".join(close) if close
                       else f"no band coarser than h {ref['band_h']:g} measured")))
     fit = ref["cell_fit"]
-    off_lim = None if fit is None or not v else v / fit["limit"] - 1.0
+    # against the fit, the speed over the fit's window where measured (on the squares the
+    # windows [31, 45] and [31, 65] differ by 0.2-0.3 %)
+    v_lim = cell_v if cell_v is not None else v
+    off_lim = None if fit is None or not v_lim else v_lim / fit["limit"] - 1.0
     if off_lim is not None:
-        # the fit's window is [31, 45]; on the squares the two windows differ by 0.2-0.3 %
         note += f"; {100 * off_lim:+.1f} % from the estimated limit"
-    return {"speed_measured": v, "reference": ref["speed"], "reference_band_h": ref["band_h"],
+    return {"speed_measured": v, "speed_measured_cell_window": cell_v,
+            "reference": ref["speed"], "reference_band_h": ref["band_h"],
             "reference_is_lower_estimate": ref["is_lower_estimate"], "offset_from_reference": off,
             "estimated_limit": fit["limit"] if fit else None,
             "offset_from_estimated_limit": off_lim,
