@@ -253,7 +253,7 @@ def test_quick_cutting_regression():
     assert s["energy_balance_error"] < 0.01
 
 
-def test_summary_names_non_converged_numerics():
+def test_summary_names_non_converged_numerics(monkeypatch):
     """A cutting summary says whether its step control is the converged one and, where the
     elastic-case sequences measured it, how far its speed is from the converged one, and how
     far its band is from the mesh limit."""
@@ -355,6 +355,12 @@ def test_summary_names_non_converged_numerics():
     assert ext["order"] == pytest.approx(1.42, abs=0.01)
     with pytest.raises(ValueError, match="not a measured case"):
         band_reference(1.0)
+    # squares and a near-square rectangle (aspect 1.1) give no plane: no estimate, rather
+    # than an error or one read off their few per cent of aspect difference
+    from ngvpf.problems import membrane
+    cells = {k: v for k, v in membrane.CELL_SPEEDS[0.1].items() if k[1] is None}
+    monkeypatch.setitem(membrane.CELL_SPEEDS, 0.1, {**cells, (0.125, 0.115): 2.49})
+    assert membrane.cell_limit(0.1) is None and band_reference(0.1)["cell_fit"] is None
     b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen
     assert b["speed_measured"] is None and "not the paper's" in b["note"]
 

@@ -194,7 +194,8 @@ def cell_limit(tau: float = 0.0) -> dict | None:
     """The mesh limit of the case ``tau`` over a in [31, 45]: the plane ``v0 + A h_across +
     B h_along`` (:func:`ngvpf.measure.linear_limit`) through the runs of
     :data:`CELL_SPEEDS` whose cells are in its range (:func:`in_cell_fit`); ``None`` while
-    fewer than three such runs, or squares only, are measured.  An estimate with an
+    these do not determine it (fewer than three, or cells of about one aspect ratio only:
+    :func:`ngvpf.measure.linear_limit`).  An estimate with an
     uncertainty of a few per cent (its residuals and ``loo_limits``), not a converged run.
 
     Squares alone cannot give it: in the elastic case refining across the crack line speeds
@@ -211,9 +212,11 @@ def cell_limit(tau: float = 0.0) -> dict | None:
     for (h, hx), v in CELL_SPEEDS[tau].items():
         cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
         (runs if in_cell_fit(cx, cy) else outside).append([h, hx, cx, cy, v])
-    if len(runs) < 3 or all(r[1] in (None, r[0]) for r in runs):
+    try:
+        fit = measure.linear_limit([r[2] for r in runs], [r[3] for r in runs],
+                                   [r[4] for r in runs])
+    except ValueError:          # too few runs, or cells of about one aspect ratio only
         return None
-    fit = measure.linear_limit([r[2] for r in runs], [r[3] for r in runs], [r[4] for r in runs])
     for r in outside:
         r.append(r[4] - (fit["limit"] + fit["A"] * r[2] + fit["B"] * r[3]))
     return {**fit, "runs": runs, "outside": outside, "window": list(CELL_WINDOW)}
