@@ -5,8 +5,8 @@ A reference run takes hours (the viscous h 0.088 band: 8071 s on one thread), an
 is not kept, so each run that a table entry rests on keeps its ``config.json``,
 ``summary.json`` and ``crack.csv`` (t, a of the propagation phase) in
 ``tests/data/reference_runs/<run>/``.  A table's number must be the mean speed over its window
-(a in [31, 65], or [31, 45] for the squares and rectangles of the cell fit) of that history, for the
-configuration that produced it, and every stored run must be in a table.
+(a in [31, 65], or [31, 45] for the squares and rectangles of the cell fit) of that history,
+for the configuration that produced it, and every stored run must be in a table.
 """
 import json
 from pathlib import Path
