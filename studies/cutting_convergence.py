@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cutting import cutting_config  # noqa: E402
 from cutting_tau_beta import case_name  # noqa: E402
 from ngvpf import measure, results  # noqa: E402
-from ngvpf.problems.membrane import CELL_WINDOW, cell_sizes, in_cell_fit  # noqa: E402
+from ngvpf.problems.membrane import CELL_WINDOW, cell_plane, cell_sizes  # noqa: E402
 from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
 
 PAPER_SPEED = 5.32
@@ -132,17 +132,15 @@ def main(argv=None):
 def cell_fit(rows) -> dict:
     """The plane ``v0 + A h_across + B h_along`` through the speeds over a in [31, 45] of the
     structured squares and rectangles (alternating diagonals) with cells in the fit's range
-    (:func:`ngvpf.problems.membrane.in_cell_fit`; :func:`ngvpf.measure.linear_limit`), or
+    (:func:`ngvpf.problems.membrane.cell_plane`), or
     ``limit None`` and why there is none."""
     use = [r for r in rows if r["sequence"] in ("structured", "cells")
-           and r["cell_window_speed"] == r["cell_window_speed"]
-           and in_cell_fit(r["cell_across"], r["cell_along"])]
-    try:
-        out = measure.linear_limit([r["cell_across"] for r in use],
-                                   [r["cell_along"] for r in use],
-                                   [r["cell_window_speed"] for r in use])
-    except ValueError as err:
-        return {"limit": None, "why": str(err), "cases": [r["case"] for r in use]}
+           and r["cell_window_speed"] == r["cell_window_speed"]]
+    plane = cell_plane([(r["cell_across"], r["cell_along"], r["cell_window_speed"]) for r in use])
+    use = [r for r, i in zip(use, plane["inside"]) if i]
+    out = plane["fit"]
+    if out is None:
+        return {"limit": None, "why": plane["why"], "cases": [r["case"] for r in use]}
     print(f"cells: plane through {len(use)} runs, limit {out['limit']:.4g} (A {out['A']:.3g}, "
           f"B {out['B']:.3g}, largest residual {out['max_residual']:.2g})")
     return {**out, "cases": [r["case"] for r in use]}

@@ -137,3 +137,32 @@ def test_structured_limit_extrapolates_only_an_asymptotic_sequence():
     out = structured_limit(rows([4.5, 4.9, 4.8, 4.85]))      # not monotone
     assert out["limit"] is None and out["lower_estimate"] is None
     assert structured_limit(rows(stored)[:3])["why"].startswith("not every band h")
+
+
+def test_cell_fit_of_the_study_is_the_plane_of_the_stored_table():
+    """The convergence study's plane through its runs and the package's estimated limit are the
+    same fit (:func:`ngvpf.problems.membrane.cell_plane`): rows made from the stored elastic
+    table give ``cell_limit(0)``'s limit and use exactly its runs in range; a missing window
+    speed (NaN) drops a row; rows that do not determine the plane give ``None`` and why."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from cutting_convergence import cell_fit
+    from ngvpf.problems.membrane import (CELL_SPEEDS, MembraneGeometry, cell_limit,
+                                         cell_sizes)
+
+    rows = []
+    for (h, hx), v in CELL_SPEEDS[0.0].items():
+        cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
+        rows.append({"case": f"{h}x{hx}", "sequence": "cells", "cell_across": cx,
+                     "cell_along": cy, "cell_window_speed": v})
+    rows.append({"case": "unfinished", "sequence": "cells", "cell_across": 0.1,
+                 "cell_along": 0.1, "cell_window_speed": float("nan")})
+    rows.append({"case": "netgen", "sequence": "free", "cell_across": 0.1,
+                 "cell_along": 0.1, "cell_window_speed": 9.0})
+    ref = cell_limit(0.0)
+    out = cell_fit(rows)
+    assert out["limit"] == ref["limit"] and out["max_residual"] == ref["max_residual"]
+    assert out["cases"] == [f"{r[0]}x{r[1]}" for r in ref["runs"]]
+    assert "0.25x0.0625" not in out["cases"]            # aspect 4: outside the range
+    squares = [r for r in rows if r["case"].endswith("None")][1:]    # near-squares only
+    out = cell_fit(squares)
+    assert out["limit"] is None and "aspect" in out["why"] and len(out["cases"]) == 3

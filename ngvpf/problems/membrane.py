@@ -190,6 +190,22 @@ def cell_sizes(geometry) -> tuple[float, float]:
     return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geometry.crack_length]).mean())
 
 
+def cell_plane(cells) -> dict:
+    """The plane ``v0 + A h_across + B h_along`` (:func:`ngvpf.measure.linear_limit`) through
+    the ``cells`` ``[(h_across, h_along, speed)]`` that are in the fit's range
+    (:func:`in_cell_fit`).  Returns ``inside`` (one flag per cell: used in the fit), and either
+    ``fit`` (the result of :func:`~ngvpf.measure.linear_limit`) with ``why`` ``None``, or
+    ``fit`` ``None`` and ``why`` the fit was refused (fewer than three cells in range, or
+    cells of about one aspect ratio only)."""
+    inside = [in_cell_fit(cx, cy) for cx, cy, _ in cells]
+    use = [c for c, i in zip(cells, inside) if i]
+    try:
+        fit = measure.linear_limit([c[0] for c in use], [c[1] for c in use], [c[2] for c in use])
+    except ValueError as err:
+        return {"inside": inside, "fit": None, "why": str(err)}
+    return {"inside": inside, "fit": fit, "why": None}
+
+
 def cell_limit(tau: float = 0.0) -> dict | None:
     """The mesh limit of the case ``tau`` over a in [31, 45]: the plane ``v0 + A h_across +
     B h_along`` (:func:`ngvpf.measure.linear_limit`) through the runs of
@@ -208,15 +224,16 @@ def cell_limit(tau: float = 0.0) -> dict | None:
     if tau not in CELL_SPEEDS:
         raise ValueError(f"cell_limit: tau = {tau!r} is not a measured case; measured: "
                          f"{sorted(CELL_SPEEDS)}")
-    runs, outside = [], []
+    table = []
     for (h, hx), v in CELL_SPEEDS[tau].items():
         cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
-        (runs if in_cell_fit(cx, cy) else outside).append([h, hx, cx, cy, v])
-    try:
-        fit = measure.linear_limit([r[2] for r in runs], [r[3] for r in runs],
-                                   [r[4] for r in runs])
-    except ValueError:          # too few runs, or cells of about one aspect ratio only
+        table.append([h, hx, cx, cy, v])
+    plane = cell_plane([r[2:] for r in table])
+    fit = plane["fit"]
+    if fit is None:             # too few runs, or cells of about one aspect ratio only
         return None
+    runs = [r for r, i in zip(table, plane["inside"]) if i]
+    outside = [r for r, i in zip(table, plane["inside"]) if not i]
     for r in outside:
         r.append(r[4] - (fit["limit"] + fit["A"] * r[2] + fit["B"] * r[3]))
     return {**fit, "runs": runs, "outside": outside, "window": list(CELL_WINDOW)}
