@@ -117,6 +117,13 @@ def fit_slope(x, y):
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
+#: history columns of the work inside a step, averaged by :func:`step_figures`: time-step cuts
+#: (retried attempts, whose time is in the step's wall time but not in its Newton count) and
+#: the coupled solver's factorisations, line-search halvings, short steps and chord steps
+WORK_COLUMNS = ("cuts", "coupled_factorisations", "coupled_halvings", "coupled_short_steps",
+                "coupled_chords")
+
+
 def step_config(band_h, tau, window=STEP_WINDOW, quick=False):
     """The default cutting run at band ``band_h``, ended when the tip reaches ``window[1]``."""
     with warnings.catch_warnings():
@@ -145,7 +152,11 @@ def step_figures(history, window=STEP_WINDOW):
             "t_step_assembly_s": float(np.median(col["t_assembly"])),
             "t_step_factorisation_s": float(np.median(col["t_factorisation"])),
             "newton_per_step": float(col["newton"].mean()),
-            "t_per_newton_s": float(col["t_wall"].sum() / col["newton"].sum())}
+            "t_per_newton_s": float(col["t_wall"].sum() / col["newton"].sum()),
+            # where the iterations go (means per step; histories from before these were
+            # recorded lack the coupled columns)
+            **{f"{k}_per_step": float(np.mean([float(r[k]) for r in rows]))
+               for k in WORK_COLUMNS if k in rows[0]}}
 
 
 def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=False):

@@ -64,6 +64,9 @@ class StepInfo:
     kkt: float = 0.0
     decrement: float = 0.0
     coupled_fallback: bool = False
+    #: work of the coupled solve (:class:`~ngvpf.solvers.CoupledInfo`): factorisations,
+    #: halvings, short_steps, chords; empty for a staggered step
+    coupled_work: dict = field(default_factory=dict)
 
 
 class PhaseFieldModel:
@@ -123,7 +126,7 @@ class PhaseFieldModel:
         self.free_d = np.array(list(self.D.FreeDofs()), dtype=bool)
         self.newton = EnergyNewton(self.a_u, self.u, self.free_u, solver.newton_tol,
                                    solver.newton_maxit, inverse=solver.linear_solver,
-                                   admissible=self._admissible, timers=self.timers)
+                                   admissible=self.admissible, timers=self.timers)
         self._coupled = None
         if solver.scheme == "coupled" and material.damage:
             self._build_coupled()
@@ -296,7 +299,7 @@ class PhaseFieldModel:
 
     def _admissible_x(self, vec) -> bool:
         self._xt.vec.data = vec
-        return self._admissible(self._xt.components[0].vec)
+        return self.admissible(self._xt.components[0].vec)
 
     def solve_coupled(self, lower: np.ndarray):
         """Projected Newton on (u, d) from the current fields; the displacement residual is
@@ -312,7 +315,7 @@ class PhaseFieldModel:
         self.newton.r.FV().NumPy()[:] = c.r.FV().NumPy()[: self.V.ndof]
         return info
 
-    def _admissible(self, vec) -> bool:
+    def admissible(self, vec) -> bool:
         """No inverted element: the Jacobian is positive at every quadrature point."""
         self._ut.vec.data = vec
         F = self.kin.deformation(self._ut)
@@ -447,12 +450,25 @@ class PhaseFieldModel:
                 info.newton = cinfo.iterations
                 info.newton_per_solve.append(cinfo.iterations)
                 info.decrement = cinfo.decrement
+                info.coupled_work = {k: getattr(cinfo, k) for k in
+                                     ("factorisations", "halvings", "short_steps", "chords")}
                 return self._finish_step(info, lower)
-            except SolverError:
-                # indefinite or stalled: redo the step with the alternation
+            except SolverError as err:
+                # indefinite or stalled: redo the step with the alternation; if that fails too,
+                # its error names both failures
                 info.coupled_fallback = True
                 self.u.vec.data = self.u_start
                 self.d.vec.data = self.d_start
+                try:
+                    return self._alternate(info, lower, damage)
+                except SolverError as err2:
+                    raise SolverError(f"{err2.reason} (after coupled: {err.reason})",
+                                      f"{err2.detail}; coupled: {err.detail}") from err2
+        return self._alternate(info, lower, damage)
+
+    def _alternate(self, info: StepInfo, lower: np.ndarray, damage: bool) -> StepInfo:
+        """The staggered alternation u - d of the step (the scheme of the paper's Appendix)."""
+        s = self.solver
         dprev = self.d.vec.FV().NumPy().copy()
         for k in range(1, s.stagger_maxit + 1):
             ninfo = self.solve_u()

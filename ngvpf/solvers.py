@@ -247,9 +247,20 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
 # ---------------------------------------------------------------------------------------------
 @dataclass
 class CoupledInfo:
+    """What one coupled solve did: Newton iterations (Hessian assemblies), the final decrement
+    and active-set size, and where the work went: ``factorisations`` (one per inner
+    active-set iteration of the step's quadratic model, :meth:`ProjectedNewton._qp_step`),
+    ``halvings`` (step-length halvings of the line search, each an energy evaluation),
+    ``short_steps`` (iterations that took a step shorter than 1) and ``chords`` (chord steps,
+    :meth:`ProjectedNewton._chord`)."""
+
     iterations: int
     decrement: float
     n_active: int
+    factorisations: int = 0
+    halvings: int = 0
+    short_steps: int = 0
+    chords: int = 0
 
 
 class ProjectedNewton:
@@ -304,6 +315,8 @@ class ProjectedNewton:
         self.chord_steps = chord_steps
         self.chord_rate = 0.1
         self.chords = 0
+        # work of the current solve (returned in CoupledInfo)
+        self._work = dict.fromkeys(("factorisations", "halvings", "short_steps", "chords"), 0)
         self._r_chord = gfx.vec.CreateVector()
         self._w_chord = gfx.vec.CreateVector()
 
@@ -430,6 +443,7 @@ class ProjectedNewton:
             z = d + sd - g / c
             lo_new = fd & (z < lower)
             up_new = fd & (z > upper) & ~lo_new
+            self._work["factorisations"] += 1
             if np.array_equal(lo_new, lo) and np.array_equal(up_new, up):
                 return lo, up, inv
             lo, up = lo_new, up_new
@@ -472,6 +486,7 @@ class ProjectedNewton:
             r.data = r_trial
             w.data = self._w_chord
             self.chords += 1
+            self._work["chords"] += 1
             dec = dec_new
             if dec <= self.tol * max(abs(energy), 1.0):
                 return dec
@@ -488,6 +503,7 @@ class ProjectedNewton:
             raise SolverError("non-finite energy", "at the coupled Newton start point")
         dec = math.inf
         r_at_x = False                # r already holds the gradient at x (end of an iteration)
+        work = self._work = dict.fromkeys(self._work, 0)
         for it in range(1, self.maxit + 1):
             t0 = time.perf_counter()
             form.AssembleLinearization(x)
@@ -504,7 +520,7 @@ class ProjectedNewton:
                 raise SolverError("indefinite coupled Hessian", f"iteration {it}, r.s = {-dec:.3e}")
             if abs(dec) <= self.tol * max(abs(energy), 1.0) or dec < 0:
                 # (a negative decrement above the noise floor: round-off, see EnergyNewton)
-                return CoupledInfo(it, abs(dec), int((lo | up).sum()))
+                return CoupledInfo(it, abs(dec), int((lo | up).sum()), **work)
             step = 1.0
             t0 = time.perf_counter()
             # in the quadratic regime the full step is taken without the energy comparison
@@ -520,12 +536,14 @@ class ProjectedNewton:
                     if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
                         break
                 step *= 0.5
+                work["halvings"] += 1
             else:
                 self.timers.assembly += time.perf_counter() - t0
                 raise SolverError("coupled line search failed",
                                   f"iteration {it}, decrement {dec:.3e}")
             x.data = trial
             energy = e_new
+            work["short_steps"] += step < 1.0
             # converged already?  With the gradient at the new point and the factorisation of
             # the step's free set (valid if the bounds active there are the same), the decrement
             # is a sharp estimate near the solution and saves the assembly of a final check.
@@ -541,13 +559,13 @@ class ProjectedNewton:
                 dec_est = ngs.InnerProduct(Ks, r)
                 self.timers.factorisation += time.perf_counter() - t0
                 if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
-                    return CoupledInfo(it, dec_est, int(act_new.sum()))
+                    return CoupledInfo(it, dec_est, int(act_new.sum()), **work)
                 if step == 1.0 and self.chord_steps > 0 and dec_est <= 1e-3 * dec:
                     # superlinear contraction: the old Hessian is still a good one
                     before = self.chords
                     done = self._chord(x, r, inv, lo | up, dec_est, energy, lower, upper)
                     if done is not None:
-                        return CoupledInfo(it, done, int((lo | up).sum()))
+                        return CoupledInfo(it, done, int((lo | up).sum()), **work)
                     if self.chords > before:
                         energy = form.Energy(x)
         raise SolverError("coupled Newton did not converge",

@@ -93,6 +93,7 @@ class Stepper:
         self.ledger = Ledger()
         self.R = 0.0
         self.history: list[dict] = []
+        self._predictor_shortened = False   # in the last attempt (see _attempt)
         self.extra_measure = None     # case-specific measurements (callable -> dict)
         self.phase_name = ""
         e = self.model.energies_now()
@@ -104,7 +105,9 @@ class Stepper:
         p.restore()
         ubar_old = p.ubar_n
         theta = dt / self.dt_prev if (self.solver.predictor and self.phase_steps > 0) else 0.0
-        p.set_load(phase.load(self.t + dt), theta)
+        theta_used = p.set_load(phase.load(self.t + dt), theta)
+        # the predictor shortened to keep the start admissible (LoadedProblem.set_load)
+        self._predictor_shortened = theta_used < theta
         if phase.d_boundary is not None:
             p.set_d_boundary(phase.d_boundary(self.t + dt))
         info = m.staggered_step(dt, damage=phase.damage,
@@ -188,6 +191,10 @@ class Stepper:
                "staggered": info.staggered, "newton": info.newton, "pdas": info.pdas,
                "newton_decrement": info.decrement, "stagger_dd": info.dd_last,
                "dd_step": info.dd_step, "kkt": info.kkt,
+               "coupled_fallback": int(info.coupled_fallback),
+               "predictor_shortened": int(self._predictor_shortened),
+               **{f"coupled_{k}": info.coupled_work.get(k, 0)
+                  for k in ("factorisations", "halvings", "short_steps", "chords")},
                **e, "P_f": (e["E_frac"] - self._Ef_prev()) / dt + e["D_d"] / dt,
                **self.ledger.row(), **meas,
                **m.timers.as_dict(), "t_wall": time.perf_counter() - wall0}

@@ -61,6 +61,13 @@ def test_scaling_step_figures_and_exponents():
                "newton": 2 + i % 2, "t_assembly": 0.4, "t_factorisation": 0.3 + 0.01 * i}
               for i in range(13)]                              # a = 25 ... 31, both ends in
     f = sc.step_figures(hist + inside, (25.0, 31.0))
+    assert "coupled_factorisations_per_step" not in f          # history without work columns
+    for i, r in enumerate(inside):
+        r.update(cuts=int(i == 4), coupled_factorisations=3 + i % 2, coupled_halvings=0,
+                 coupled_short_steps=0, coupled_chords=1)
+    f = sc.step_figures(hist + inside, (25.0, 31.0))
+    assert f["coupled_factorisations_per_step"] == pytest.approx(45 / 13)   # seven 3s, six 4s
+    assert f["cuts_per_step"] == pytest.approx(1 / 13) and f["coupled_chords_per_step"] == 1
     assert f["window_steps"] == 13
     assert f["t_step_s"] == pytest.approx(1.6)                 # median of 1.0 ... 2.2
     assert f["t_step_assembly_s"] == pytest.approx(0.4)

@@ -119,3 +119,24 @@ def test_factorisation_on_a_fixed_pattern_changes_no_result():
     for a, b in ((m0.d, m3.d), (m0.u, m3.u)):
         x, y = a.vec.FV().NumPy(), b.vec.FV().NumPy()
         assert np.max(np.abs(x - y)) <= 1e-8 * max(np.max(np.abs(y)), 1.0)
+
+
+def test_work_of_a_coupled_step_is_counted(monkeypatch):
+    """The step's work counts (history columns ``coupled_*``) are the solver's real calls: one
+    factorisation per call of the inverse (at least one per Newton iteration, more where the
+    active set of the step's quadratic model is iterated), and the chord steps taken."""
+    from ngvpf.solvers import ProjectedNewton
+
+    calls = {"inverse": 0}
+    original = ProjectedNewton._inverse
+
+    def counting(self, mask):
+        calls["inverse"] += 1
+        return original(self, mask)
+
+    monkeypatch.setattr(ProjectedNewton, "_inverse", counting)
+    m, c, info = _one_step(3)
+    work = info.coupled_work
+    assert work["factorisations"] == calls["inverse"] >= info.newton >= 2
+    assert work["chords"] == c.chords > 0
+    assert 0 <= work["short_steps"] <= info.newton and work["halvings"] >= work["short_steps"]

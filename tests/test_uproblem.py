@@ -69,6 +69,34 @@ def test_inverted_element_is_rejected(square_mesh):
     """det F <= 0 is not admissible (c3 = 1/det C2 cannot tell a mirrored element)."""
     m = membrane_model(square_mesh, 0.0, 1)
     m.u.Set((-2.0 * ngs.x, 0.0))          # F = diag(-1, 1): mirrored, same energy as identity
-    assert not m._admissible(m.u.vec)
+    assert not m.admissible(m.u.vec)
     m.u.Set((0.5 * ngs.x, 0.0))
-    assert m._admissible(m.u.vec)
+    assert m.admissible(m.u.vec)
+
+
+@pytest.mark.parametrize("c,theta_used", [(0.5, 1.0), (1.5, 0.5), (40.0, 0.0)])
+def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
+    """The extrapolated start ``u_n + theta (u_n - u_(n-1))`` of a step is halved until no
+    element is inverted, and dropped after four halvings; d is extrapolated with the same
+    theta.  Bar at constant load, u_n = 0, u_(n-1) = c x (L - x) / L, so the start has
+    det F = 1 - theta c (1 - 2x/L) >= 1 - theta c: admissible at theta 1 for c = 0.5, at 1/2
+    for c = 1.5, never down to 1/16 for c = 40 (the start is then u_n)."""
+    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
+                       weak_width=0.5, weak_factor=1.0)
+    p = BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
+                   Solver())
+    m = p.model
+    L = geom.length
+    prev = ngs.GridFunction(m.V)
+    prev.Set(c * ngs.x * (L - ngs.x) / L)
+    p._u_prev.data = prev.vec
+    m.u_n.vec[:] = 0.0
+    free = m.free_d
+    m.d_n.vec.FV().NumPy()[free] = 0.2
+    m.d_prev.FV().NumPy()[free] = 0.1
+    m.restore()
+    assert p.set_load(0.0, 1.0) == theta_used
+    assert m.admissible(m.u.vec)
+    u_expected = -theta_used * prev.vec.FV().NumPy()
+    assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2 + 0.1 * theta_used)

@@ -18,19 +18,43 @@ class LoadedProblem:
         self.ubar = self.ubar_n = self.ubar_prev = 0.0
         self._u_prev = self.model.u.vec.CreateVector()
         self._u_prev[:] = 0.0
+        self._u_start = self._u_extra = None      # work vectors of set_load's predictor
 
-    def set_load(self, ubar: float, theta: float = 0.0):
+    #: halvings of the predictor's ``theta`` tried before the step starts without it
+    PREDICTOR_HALVINGS = 4
+
+    def set_load(self, ubar: float, theta: float = 0.0) -> float:
         """Set ``ubar`` and the start point of the step: ``u_n`` plus the homogeneous load
         increment, plus ``theta`` times the previous step's increment beyond its homogeneous
-        part (linear extrapolation in time, ``theta = dt/dt_prev``; 0 switches it off)."""
+        part (linear extrapolation in time, ``theta = dt/dt_prev``; 0 switches it off), and
+        ``d`` extrapolated with the same ``theta``
+        (:meth:`~ngvpf.model.PhaseFieldModel.predict_damage`).
+
+        An extrapolated start that inverts an element (near the crack tip, where the broken
+        column is squeezed, the previous increment can be large) is not a start point a
+        Newton method can leave: every step from it is inadmissible.  ``theta`` is halved up
+        to :data:`PREDICTOR_HALVINGS` times until the start is admissible, and dropped
+        otherwise.  Returns the ``theta`` used."""
         m = self.model
         u = m.u.vec
         u.data = m.u_n.vec + (ubar - self.ubar_n) * self.shape.vec
-        if theta > 0.0:
-            u.data += theta * (m.u_n.vec - self._u_prev)
-            u.data -= (theta * (self.ubar_n - self.ubar_prev)) * self.shape.vec
-            m.predict_damage(theta)
         self.ubar = ubar
+        if theta <= 0.0:
+            return 0.0
+        if self._u_start is None:
+            self._u_start = u.CreateVector()
+            self._u_extra = u.CreateVector()
+        self._u_start.data = u
+        self._u_extra.data = m.u_n.vec - self._u_prev
+        self._u_extra.data -= (self.ubar_n - self.ubar_prev) * self.shape.vec
+        for _ in range(self.PREDICTOR_HALVINGS + 1):
+            u.data = self._u_start + theta * self._u_extra
+            if m.admissible(u):
+                m.predict_damage(theta)
+                return theta
+            theta *= 0.5
+        u.data = self._u_start
+        return 0.0
 
     def accept(self):
         self._u_prev.data = self.model.u_n.vec
