@@ -4,12 +4,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
-def _one_step(chord_steps, pattern_rings=3, steps=1):
+def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
@@ -23,6 +24,8 @@ def _one_step(chord_steps, pattern_rings=3, steps=1):
     c = m._coupled
     c.chord_steps = chord_steps
     c.pattern_rings = pattern_rings
+    if maxit is not None:                   # Newton iterations of both the coupled solver and
+        c.maxit = m.newton.maxit = maxit    # the staggered fallback's u solve
     p.set_load(cfg.geometry.half_width * (2.2 - 1.0))
     p.set_d_boundary(1.0)
     m.set_viscous_mode("evolve", 0.05)
@@ -140,3 +143,15 @@ def test_work_of_a_coupled_step_is_counted(monkeypatch):
     assert work["factorisations"] == calls["inverse"] >= info.newton >= 2
     assert work["chords"] == c.chords > 0
     assert 0 <= work["short_steps"] <= info.newton and work["halvings"] >= work["short_steps"]
+
+
+def test_failed_fallback_names_the_coupled_failure():
+    """A step whose coupled solve fails is redone by the staggered alternation; if that fails
+    too, the error (the history's cut reason) names both failures, not only the last."""
+    from ngvpf.solvers import SolverError
+
+    with pytest.raises(SolverError) as err:
+        _one_step(0, maxit=1)
+    assert err.value.reason == ("Newton did not converge "
+                                "(after coupled: coupled Newton did not converge)")
+    assert "coupled: 1 iterations" in str(err.value)
