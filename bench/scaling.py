@@ -136,8 +136,9 @@ def step_figures(history, window=STEP_WINDOW):
     """Cost figures of the propagation steps of ``history`` whose tip lies in ``window``.
 
     Returns the number of steps, the median wall time per step (and of its assembly and
-    factorisation/solve parts), the mean Newton iterations per step and the wall time per
-    iteration, sum(t_wall) / sum(newton).  Raises ``ValueError`` with fewer than
+    factorisation/solve parts), the mean Newton iterations per step, the wall time per
+    iteration, sum(t_wall) / sum(newton), the wall time per unit crack advance ``t_per_a_s``
+    and the means of :data:`WORK_COLUMNS` present in the history.  Raises ``ValueError`` with fewer than
     :data:`MIN_WINDOW_STEPS` such steps (the run did not reach the window, or the window is
     too short to say anything)."""
     rows = [r for r in history
@@ -153,6 +154,11 @@ def step_figures(history, window=STEP_WINDOW):
             "t_step_factorisation_s": float(np.median(col["t_factorisation"])),
             "newton_per_step": float(col["newton"].mean()),
             "t_per_newton_s": float(col["t_wall"].sum() / col["newton"].sum()),
+            # wall time per unit crack advance: the steps after the first carry the tip from
+            # the first row's a to the last's.  Unlike the median step it counts retried
+            # attempts and the short steps after a cut (cheap, so they lower the median)
+            "t_per_a_s": float(col["t_wall"][1:].sum()
+                               / (float(rows[-1]["a"]) - float(rows[0]["a"]))),
             # where the iterations go (means per step; histories from before these were
             # recorded lack the coupled columns)
             **{f"{k}_per_step": float(np.mean([float(r[k]) for r in rows]))
@@ -180,7 +186,7 @@ def step_exponents(rows):
     """Fitted exponents against dofs of the per-step figures of ``rows`` (one case)."""
     n = np.array([r["dofs"] for r in rows], dtype=float)
     return {k: fit_slope(n, [r[k] for r in rows])
-            for k in ("t_step_s", "newton_per_step", "t_per_newton_s")}
+            for k in ("t_step_s", "newton_per_step", "t_per_newton_s", "t_per_a_s")}
 
 
 def main_steps(a):
@@ -205,12 +211,14 @@ def main_steps(a):
                   f"{1e3 * row['t_step_assembly_s']:.1f}, factor/solve "
                   f"{1e3 * row['t_step_factorisation_s']:.1f})  Newton/step "
                   f"{row['newton_per_step']:.2f}  {1e3 * row['t_per_newton_s']:.1f} ms/iteration"
+                  f"  {row['t_per_a_s']:.1f} s per unit of crack"
                   + ("  (reused)" if row["reused"] else ""), flush=True)
         slopes = step_exponents(rows)
         cases[f"{tau:g}"] = {"tau": tau, "rows": rows, "exponents": slopes}
         print(f"tau {tau:g}: fitted exponents (~ dofs^p): per step {slopes['t_step_s']:.2f}, "
               f"Newton per step {slopes['newton_per_step']:.2f}, per iteration "
-              f"{slopes['t_per_newton_s']:.2f}; target: per step <= 1.2", flush=True)
+              f"{slopes['t_per_newton_s']:.2f}, per unit of crack {slopes['t_per_a_s']:.2f}; "
+              f"target: per step <= 1.2", flush=True)
     a.out.mkdir(parents=True, exist_ok=True)
     results.write_json(a.out / "scaling_steps.json",
                        {"threads": a.threads, "window": list(window), "quick": a.quick,

@@ -74,12 +74,16 @@ def test_scaling_step_figures_and_exponents():
     assert f["t_step_factorisation_s"] == pytest.approx(0.36)
     assert f["newton_per_step"] == pytest.approx(32 / 13)      # seven 2s and six 3s
     assert f["t_per_newton_s"] == pytest.approx(sum(r["t_wall"] for r in inside) / 32)
+    # twelve steps after the first carry the tip from 25 to 31
+    assert f["t_per_a_s"] == pytest.approx(sum(r["t_wall"] for r in inside[1:]) / 6.0)
     with pytest.raises(ValueError, match="only 9 propagation steps"):
         sc.step_figures(hist + inside[:9], (25.0, 31.0))
     rows = [{"dofs": n, "t_step_s": 2e-5 * n ** 1.3, "newton_per_step": 0.1 * n ** 0.5,
-             "t_per_newton_s": 2e-4 * n ** 0.8} for n in (15000, 30000, 60000)]
+             "t_per_newton_s": 2e-4 * n ** 0.8, "t_per_a_s": 1e-3 * n ** 1.1}
+            for n in (15000, 30000, 60000)]
     p = sc.step_exponents(rows)
     assert p["t_step_s"] == pytest.approx(1.3)
+    assert p["t_per_a_s"] == pytest.approx(1.1)
     assert p["newton_per_step"] == pytest.approx(0.5)
     assert p["t_per_newton_s"] == pytest.approx(0.8)
 
