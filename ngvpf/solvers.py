@@ -315,6 +315,9 @@ class ProjectedNewton:
         self.chord_steps = chord_steps
         self.chord_rate = 0.1
         self.chords = 0
+        # per-iteration record for diagnosis (None: off; a list: one dict per iteration with
+        # the relative decrement, step length, active-set size and change, appended)
+        self.trace = None
         # work of the current solve (returned in CoupledInfo)
         self._work = dict.fromkeys(("factorisations", "halvings", "short_steps", "chords"), 0)
         self._r_chord = gfx.vec.CreateVector()
@@ -553,11 +556,18 @@ class ProjectedNewton:
             xa, ra = x.FV().NumPy(), r.FV().NumPy()
             dn, rdn = xa[sl], ra[sl]
             act_new = fd & (((dn <= lower) & (rdn > 0)) | ((dn >= upper) & (rdn < 0)))
-            if np.array_equal(act_new, lo | up):
+            same_active = np.array_equal(act_new, lo | up)
+            if self.trace is not None:
+                self.trace.append({"iteration": it, "decrement": dec / max(abs(energy), 1.0),
+                                   "step": step, "active": int((lo | up).sum()),
+                                   "active_changed": int((act_new != (lo | up)).sum())})
+            if same_active:
                 t0 = time.perf_counter()
                 Ks.data = inv * r
                 dec_est = ngs.InnerProduct(Ks, r)
                 self.timers.factorisation += time.perf_counter() - t0
+                if self.trace is not None:
+                    self.trace[-1]["decrement_after"] = dec_est / max(abs(energy), 1.0)
                 if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
                     return CoupledInfo(it, dec_est, int(act_new.sum()), **work)
                 if step == 1.0 and self.chord_steps > 0 and dec_est <= 1e-3 * dec:

@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
-def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None):
+def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
@@ -24,6 +24,7 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None):
     c = m._coupled
     c.chord_steps = chord_steps
     c.pattern_rings = pattern_rings
+    c.trace = [] if trace else None
     if maxit is not None:                   # Newton iterations of both the coupled solver and
         c.maxit = m.newton.maxit = maxit    # the staggered fallback's u solve
     p.set_load(cfg.geometry.half_width * (2.2 - 1.0))
@@ -138,11 +139,16 @@ def test_work_of_a_coupled_step_is_counted(monkeypatch):
         return original(self, mask)
 
     monkeypatch.setattr(ProjectedNewton, "_inverse", counting)
-    m, c, info = _one_step(3)
+    m, c, info = _one_step(3, trace=True)
     work = info.coupled_work
     assert work["factorisations"] == calls["inverse"] >= info.newton >= 2
     assert work["chords"] == c.chords > 0
     assert 0 <= work["short_steps"] <= info.newton and work["halvings"] >= work["short_steps"]
+    # the trace: one record per iteration that took a step, with its decrement
+    assert [t["iteration"] for t in c.trace] == list(range(1, len(c.trace) + 1))
+    assert len(c.trace) in (info.newton - 1, info.newton)
+    assert sum(t["step"] < 1.0 for t in c.trace) == work["short_steps"]
+    assert all(t["decrement"] > 0 for t in c.trace)
 
 
 def test_failed_fallback_names_the_coupled_failure():
