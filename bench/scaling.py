@@ -138,9 +138,9 @@ def step_figures(history, window=STEP_WINDOW):
     Returns the number of steps, the median wall time per step (and of its assembly and
     factorisation/solve parts), the mean Newton iterations per step, the wall time per
     iteration, sum(t_wall) / sum(newton), the wall time per unit crack advance ``t_per_a_s``
-    and the means of :data:`WORK_COLUMNS` present in the history.  Raises ``ValueError`` with fewer than
-    :data:`MIN_WINDOW_STEPS` such steps (the run did not reach the window, or the window is
-    too short to say anything)."""
+    and the means of :data:`WORK_COLUMNS` present in the history.  Raises ``ValueError``
+    with fewer than :data:`MIN_WINDOW_STEPS` such steps (the run did not reach the window, or
+    the window is too short to say anything)."""
     rows = [r for r in history
             if r["phase"] == "propagation" and window[0] <= float(r["a"]) <= window[1]]
     if len(rows) < MIN_WINDOW_STEPS:
