@@ -312,17 +312,19 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
     assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,
                                                              rel=1e-12)
-    # the viscous case (stop 17): squares 0.177, 0.125, 0.088 and rectangles 0.125 x 0.0625
-    # over [31, 45]; the same signs as in the elastic case, about an eighth of the size
+    # the viscous case (stops 17 and 18): squares 0.177, 0.125, 0.088 and rectangles
+    # 0.125 x 0.0625 and 0.0625 x 0.125 over [31, 45]; the same signs as in the elastic case,
+    # about a tenth of the size
     vf = band_reference(0.1)["cell_fit"]
     assert [r[:2] for r in vf["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
-                                           [0.125, 0.0625]]
-    assert vf["A"] < 0.0 < vf["B"] and vf["limit"] == pytest.approx(2.5432, abs=1e-4)
-    # four runs for three coefficients: residuals up to 0.0043 (0.2 %); leaving out a square
-    # moves the limit by at most 0.7 %; without the one rectangle, the near-squares left do not
-    # determine the plane
-    assert vf["max_residual"] < 0.005 and vf["loo_limits"][3] is None
-    assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"][:3]) < 0.01
+                                           [0.125, 0.0625], [0.0625, 0.125]]
+    assert vf["A"] < 0.0 < vf["B"] and vf["limit"] == pytest.approx(2.5550, abs=1e-4)
+    # five runs for three coefficients: residuals up to 0.0086 (0.35 %; 0.0043 with the four
+    # runs of stop 17, so the bound moved from 0.005 to 0.01 with the second rectangle, which
+    # came 0.020 above the four-run plane's prediction); leaving out any one run moves the
+    # limit by at most 0.64 %
+    assert vf["max_residual"] < 0.01 and None not in vf["loo_limits"]
+    assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"]) < 0.01
     vb = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
     assert vb["estimated_limit"] == vf["limit"]
     assert vb["offset_from_estimated_limit"] == pytest.approx(2.3116 / vf["limit"] - 1.0,
