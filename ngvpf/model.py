@@ -437,7 +437,6 @@ class PhaseFieldModel:
 
         Raises :class:`SolverError` if any part fails or the alternation does not converge.
         """
-        s = self.solver
         info = StepInfo()
         self.prepare_step(dt, dt_prev)
         self.u_start.data = self.u.vec
