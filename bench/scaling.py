@@ -49,6 +49,7 @@ from cutting import cutting_config  # noqa: E402
 from ngvpf import plots, results  # noqa: E402
 from ngvpf.problems.membrane import MembraneProblem  # noqa: E402
 from ngvpf.runner import run, task_manager  # noqa: E402
+from ngvpf.solvers import COUPLED_WORK  # noqa: E402
 from ngvpf.study import finished_run  # noqa: E402
 
 #: crack lengths between which the per-step figures are taken (see the module docstring)
@@ -120,8 +121,7 @@ def fit_slope(x, y):
 #: history columns of the work inside a step, averaged by :func:`step_figures`: time-step cuts
 #: (retried attempts, whose time is in the step's wall time but not in its Newton count) and
 #: the coupled solver's factorisations, line-search halvings, short steps and chord steps
-WORK_COLUMNS = ("cuts", "coupled_factorisations", "coupled_halvings", "coupled_short_steps",
-                "coupled_chords")
+WORK_COLUMNS = ("cuts",) + tuple(f"coupled_{k}" for k in COUPLED_WORK)
 
 
 def step_config(band_h, tau, window=STEP_WINDOW, quick=False):

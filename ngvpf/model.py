@@ -36,8 +36,8 @@ import ngsolve as ngs
 from . import energies
 from .forms import SplitEnergyForm
 from .params import Discretisation, Material, Solver
-from .solvers import (DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton, SolverError,
-                      Timers, _csr, primal_dual_active_set)
+from .solvers import (COUPLED_WORK, DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton,
+                      SolverError, Timers, _csr, primal_dual_active_set)
 from .viscous import ViscousStrain, bdf2_weights, step_ratio
 
 
@@ -449,8 +449,7 @@ class PhaseFieldModel:
                 info.newton = cinfo.iterations
                 info.newton_per_solve.append(cinfo.iterations)
                 info.decrement = cinfo.decrement
-                info.coupled_work = {k: getattr(cinfo, k) for k in
-                                     ("factorisations", "halvings", "short_steps", "chords")}
+                info.coupled_work = {k: getattr(cinfo, k) for k in COUPLED_WORK}
                 return self._finish_step(info, lower)
             except SolverError as err:
                 # indefinite or stalled: redo the step with the alternation; if that fails too,

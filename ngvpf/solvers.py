@@ -245,6 +245,11 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
 # ---------------------------------------------------------------------------------------------
 # coupled (u, d) minimisation: projected Newton with an active set on d
 # ---------------------------------------------------------------------------------------------
+#: the work counts of a coupled solve (fields of :class:`CoupledInfo`, history columns
+#: ``coupled_<name>``)
+COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords")
+
+
 @dataclass
 class CoupledInfo:
     """What one coupled solve did: Newton iterations (Hessian assemblies), the final decrement
@@ -319,7 +324,7 @@ class ProjectedNewton:
         # the relative decrement, step length, active-set size and change, appended)
         self.trace = None
         # work of the current solve (returned in CoupledInfo)
-        self._work = dict.fromkeys(("factorisations", "halvings", "short_steps", "chords"), 0)
+        self._work = dict.fromkeys(COUPLED_WORK, 0)
         self._r_chord = gfx.vec.CreateVector()
         self._w_chord = gfx.vec.CreateVector()
 

@@ -20,7 +20,7 @@ from typing import Callable, Optional
 
 from .ledger import Ledger
 from .params import Solver
-from .solvers import SolverError
+from .solvers import COUPLED_WORK, SolverError
 
 
 class StepFailure(RuntimeError):
@@ -193,8 +193,7 @@ class Stepper:
                "dd_step": info.dd_step, "kkt": info.kkt,
                "coupled_fallback": int(info.coupled_fallback),
                "predictor_shortened": int(self._predictor_shortened),
-               **{f"coupled_{k}": info.coupled_work.get(k, 0)
-                  for k in ("factorisations", "halvings", "short_steps", "chords")},
+               **{f"coupled_{k}": info.coupled_work.get(k, 0) for k in COUPLED_WORK},
                **e, "P_f": (e["E_frac"] - self._Ef_prev()) / dt + e["D_d"] / dt,
                **self.ledger.row(), **meas,
                **m.timers.as_dict(), "t_wall": time.perf_counter() - wall0}
