@@ -286,6 +286,11 @@ class ProjectedNewton:
     as each shrinks the decrement by ``chord_rate`` and keeps the active set; the convergence
     test is the same.  In the cutting runs this saves a third of the assemblies (2.64 -> 1.77
     per step) and a fifth of the wall time, with the same crack history to 6 digits.
+
+    From the second iteration on, the active set of the step's quadratic model starts from
+    the previous iteration's final one (``qp_warm``; off: from the bounds the point sits on),
+    which is right or nearly so near the solution: on the viscous band h 0.125 it saves one
+    factorisation in nine (7.8 -> 6.9 per step), with the same iterates.
     """
 
     def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
@@ -316,6 +321,7 @@ class ProjectedNewton:
         self.symbolic = 0
         self.numeric = 0
         self.max_qp = 50
+        self.qp_warm = True
         # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
         self.chord_rate = 0.1
@@ -416,16 +422,21 @@ class ProjectedNewton:
         diag[rows[on]] = vals[on]
         return diag
 
-    def _qp_step(self, d, rd, lower, upper, step, Ks):
+    def _qp_step(self, d, rd, lower, upper, step, Ks, guess=None):
         """Newton step as the solution of the box-constrained quadratic model
         ``min r.s + 1/2 s.K s`` with ``lower <= d + s_d <= upper`` (primal-dual active set on the
         d-dofs; each inner iteration is a factorisation with the current free set, no
-        assembly).  Returns the final active sets and the factorisation."""
+        assembly).  The first active sets are ``guess`` (the previous iteration's final ones)
+        or, without it, the bounds the point sits on with the gradient pushing outwards.
+        Returns the final active sets and the factorisation."""
         sl = slice(self.offset, self.offset + self.n_d)
         fd = self.free[sl]
         c = np.maximum(self._diagonal()[sl], 1e-300)
-        lo = fd & (d <= lower) & (rd > 0)
-        up = fd & (d >= upper) & (rd < 0)
+        if guess is not None and self.qp_warm:
+            lo, up = guess[0] & fd, guess[1] & fd & ~guess[0]
+        else:
+            lo = fd & (d <= lower) & (rd > 0)
+            up = fd & (d >= upper) & (rd < 0)
         r, sv = self.r, step
         for inner in range(self.max_qp):
             mask = self.free.copy()
@@ -520,7 +531,8 @@ class ProjectedNewton:
             self.timers.assembly += time.perf_counter() - t0
             xa = x.FV().NumPy()
             d, rd = xa[sl].copy(), r.FV().NumPy()[sl].copy()
-            lo, up, inv = self._qp_step(d, rd, lower, upper, sv, Ks)
+            lo, up, inv = self._qp_step(d, rd, lower, upper, sv, Ks,
+                                        guess=None if it == 1 else (lo, up))
             dec = -ngs.InnerProduct(sv, r)        # predicted first-order decrease
             if not math.isfinite(dec):
                 raise SolverError("non-finite coupled Newton step", f"iteration {it}")

@@ -10,21 +10,25 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
-def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False):
+def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, tol=None,
+              qp_warm=True):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
-    chords."""
+    chords.  ``tol``: the coupled stopping tolerance instead of the cutting runs' one."""
     from cutting import cutting_config
     from ngvpf.problems.membrane import MembraneProblem
 
     cfg = cutting_config(tau=0.0, quick=True)
+    if tol is not None:
+        cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol))
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     m = p.model
     c = m._coupled
     c.chord_steps = chord_steps
     c.pattern_rings = pattern_rings
     c.trace = [] if trace else None
+    c.qp_warm = qp_warm
     if maxit is not None:                   # Newton iterations of both the coupled solver and
         c.maxit = m.newton.maxit = maxit    # the staggered fallback's u solve
     p.set_load(cfg.geometry.half_width * (2.2 - 1.0))
@@ -44,13 +48,53 @@ def test_chord_steps_save_assemblies_not_accuracy():
     m3, c3, i3 = _one_step(3)
     assert c0.chords == 0 and c3.chords > 0
     assert i3.newton < i0.newton                  # assemblies of the Hessian
-    # both stop at a squared Newton decrement below newton_tol * max(|E|, 1): the iterates
-    # differ by the size of the last correction (measured: 2e-8 in d, 1e-7 in u, for a step
-    # that moves d by 0.03 and u by ~1); 1e-6 is well above that and far below the change
+    # both stop at a squared Newton decrement below newton_tol * max(|E|, 1), which is the
+    # squared error in the energy norm near the solution: the two are within 2 sqrt(tol |E|)
+    # of each other in that norm (measured: 1.4e-13 |E| against the bound 4e-10 |E|; the run
+    # with chords stopped at a decrement of 1.4e-13 |E|, the one without at 3e-18 |E|)
+    import ngsolve as ngs
+    v = c0.gfx.vec.CreateVector()
+    v.data = c3.gfx.vec - c0.gfx.vec
+    c0.form.AssembleLinearization(c0.gfx.vec)
+    w = v.CreateVector()
+    w.data = c0.form.mat * v
+    assert ngs.InnerProduct(v, w) <= 4 * c0.tol * max(abs(c0.form.Energy(c0.gfx.vec)), 1.0)
+    # in the max norm (measured: 1.4e-6 in d, 9e-6 in u, for a step that moves d by 0.03 and u
+    # by ~1; with tol 1e-14, 2e-8 and 1e-7): well above that and far below the change
     dd = np.max(np.abs(m0.d.vec.FV().NumPy() - m3.d.vec.FV().NumPy()))
     du = np.max(np.abs(m0.u.vec.FV().NumPy() - m3.u.vec.FV().NumPy()))
-    assert dd < 1e-6 and du < 1e-6
+    assert dd < 1e-5 and du < 1e-4
     assert np.max(m3.d.vec.FV().NumPy()[m3.free_d]) > 0.01     # the step did grow damage
+
+
+def test_stopping_test_bounds_the_error_in_the_energy_norm():
+    """The coupled solve stops when the squared Newton decrement ``r . K^-1 r`` at the iterate is
+    below ``tol * max(|E|, 1)``; near the solution that is ``|x - x*|_K^2``.  Four steps solved
+    at tol 1e-8 and at 1e-16 (x* to round-off; the cutting runs' 1e-10 gives x* to round-off
+    on this coarse specimen, where Newton converges quadratically): the difference in the
+    energy norm of the Hessian at x* is within the bound (measured 0.89 of it; the factor 2
+    covers the higher-order terms of the decrement as an error estimate), and the looser test
+    saves an iteration.  Fails if the stopping test measured something else (e.g. the
+    decrement of the step taken, not at the point returned) or the tolerance were not passed
+    on."""
+    import ngsolve as ngs
+
+    m1, c1, i1 = _one_step(0, steps=4, tol=1e-8)
+    m0, c0, i0 = _one_step(0, steps=4, tol=1e-16)
+    assert c1.tol == 1e-8 and c0.tol == 1e-16
+    assert i1.newton < i0.newton
+    v = c0.gfx.vec.CreateVector()
+    v.data = c1.gfx.vec - c0.gfx.vec
+    c0.form.AssembleLinearization(c0.gfx.vec)
+    w = v.CreateVector()
+    w.data = c0.form.mat * v
+    err2 = ngs.InnerProduct(v, w) / max(abs(c0.form.Energy(c0.gfx.vec)), 1.0)
+    assert 1e-12 < err2 <= 2e-8          # not the same point, and within the bound
+    # the damage of the step (max d 0.45 after four steps) differs by 2e-4 at 1e-8 (by 1e-16
+    # at 1e-10)
+    d0, d1 = m0.d.vec.FV().NumPy(), m1.d.vec.FV().NumPy()
+    assert np.max(d0[m0.free_d]) > 0.4
+    assert np.max(np.abs(d1 - d0)) < 1e-3
 
 
 def test_one_gradient_per_iteration(monkeypatch):
@@ -123,6 +167,51 @@ def test_factorisation_on_a_fixed_pattern_changes_no_result():
     for a, b in ((m0.d, m3.d), (m0.u, m3.u)):
         x, y = a.vec.FV().NumPy(), b.vec.FV().NumPy()
         assert np.max(np.abs(x - y)) <= 1e-8 * max(np.max(np.abs(y)), 1.0)
+
+
+def test_quadratic_model_starts_from_the_last_active_set(monkeypatch):
+    """From the second Newton iteration on, the active set of the step's quadratic model
+    starts from the previous iteration's final one (:meth:`ProjectedNewton._qp_step`, measured
+    on the viscous band h 0.125: 7.8 -> 6.9 factorisations per step, the same iterates).  The
+    guess passed is that set; a right guess settles in one factorisation, a wrong one (all
+    d-dofs free) needs more and gives the same step; warm and cold starts give the same
+    result."""
+    from ngvpf.solvers import ProjectedNewton
+
+    seen = []
+    original = ProjectedNewton._qp_step
+
+    def spying(self, d, rd, lower, upper, step, Ks, guess=None):
+        out = original(self, d, rd, lower, upper, step, Ks, guess=guess)
+        seen.append((guess, out[0].copy(), out[1].copy()))
+        return out
+
+    monkeypatch.setattr(ProjectedNewton, "_qp_step", spying)
+    m, c, info = _one_step(0, steps=2)
+    assert info.newton >= 2 and seen[0][0] is None
+    second = seen[-info.newton:]         # the second step's calls, one per iteration
+    assert second[0][0] is None
+    for (g, _, _), (_, lo, up) in zip(second[1:], second[:-1]):
+        assert np.array_equal(g[0], lo) and np.array_equal(g[1], up)
+    # at the solution: the final sets as the guess settle at once; all free takes longer
+    x = c.gfx.vec
+    c.form.AssembleLinearization(x)
+    c.form.Apply(x, c.r)
+    sl = slice(c.offset, c.offset + c.n_d)
+    d, rd = x.FV().NumPy()[sl].copy(), c.r.FV().NumPy()[sl].copy()
+    lower, upper = m.d_n.vec.FV().NumPy().copy(), m._upper
+    steps = []
+    for guess in (second[-1][1:], (np.zeros_like(d, bool), np.zeros_like(d, bool))):
+        c._work["factorisations"] = 0
+        sv = x.CreateVector()
+        lo, up, _ = original(c, d, rd, lower, upper, sv, c._Ks, guess=guess)
+        steps.append((c._work["factorisations"], sv.FV().NumPy().copy()))
+    assert steps[0][0] == 1 < steps[1][0]
+    assert np.max(np.abs(steps[0][1] - steps[1][1])) <= 1e-10 * max(np.max(np.abs(x)), 1.0)
+    monkeypatch.setattr(ProjectedNewton, "_qp_step", original)
+    mc, cc, ic = _one_step(0, steps=2, qp_warm=False)
+    assert ic.newton == info.newton
+    assert np.max(np.abs(mc.d.vec.FV().NumPy() - m.d.vec.FV().NumPy())) <= 1e-12
 
 
 def test_work_of_a_coupled_step_is_counted(monkeypatch):
