@@ -432,8 +432,8 @@ class ProjectedNewton:
         sl = slice(self.offset, self.offset + self.n_d)
         fd = self.free[sl]
         c = np.maximum(self._diagonal()[sl], 1e-300)
-        if guess is not None and self.qp_warm:
-            lo, up = guess[0] & fd, guess[1] & fd & ~guess[0]
+        if guess is not None:
+            lo, up = guess            # a previous result: free d-dofs only, disjoint
         else:
             lo = fd & (d <= lower) & (rd > 0)
             up = fd & (d >= upper) & (rd < 0)
@@ -532,7 +532,7 @@ class ProjectedNewton:
             xa = x.FV().NumPy()
             d, rd = xa[sl].copy(), r.FV().NumPy()[sl].copy()
             lo, up, inv = self._qp_step(d, rd, lower, upper, sv, Ks,
-                                        guess=None if it == 1 else (lo, up))
+                                        guess=(lo, up) if it > 1 and self.qp_warm else None)
             dec = -ngs.InnerProduct(sv, r)        # predicted first-order decrease
             if not math.isfinite(dec):
                 raise SolverError("non-finite coupled Newton step", f"iteration {it}")

@@ -43,6 +43,19 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     return m, c, info
 
 
+def _energy_distance2(c, x):
+    """``|x - x_c|_K^2 / max(|E|, 1)``: the squared distance of ``x`` from the solver ``c``'s
+    iterate in the energy norm of the Hessian there, relative as the stopping test is."""
+    import ngsolve as ngs
+    xc = c.gfx.vec
+    v = xc.CreateVector()
+    v.data = x - xc
+    c.form.AssembleLinearization(xc)
+    w = v.CreateVector()
+    w.data = c.form.mat * v
+    return ngs.InnerProduct(v, w) / max(abs(c.form.Energy(xc)), 1.0)
+
+
 def test_chord_steps_save_assemblies_not_accuracy():
     m0, c0, i0 = _one_step(0)
     m3, c3, i3 = _one_step(3)
@@ -52,13 +65,7 @@ def test_chord_steps_save_assemblies_not_accuracy():
     # squared error in the energy norm near the solution: the two are within 2 sqrt(tol |E|)
     # of each other in that norm (measured: 1.4e-13 |E| against the bound 4e-10 |E|; the run
     # with chords stopped at a decrement of 1.4e-13 |E|, the one without at 3e-18 |E|)
-    import ngsolve as ngs
-    v = c0.gfx.vec.CreateVector()
-    v.data = c3.gfx.vec - c0.gfx.vec
-    c0.form.AssembleLinearization(c0.gfx.vec)
-    w = v.CreateVector()
-    w.data = c0.form.mat * v
-    assert ngs.InnerProduct(v, w) <= 4 * c0.tol * max(abs(c0.form.Energy(c0.gfx.vec)), 1.0)
+    assert _energy_distance2(c0, c3.gfx.vec) <= 4 * c0.tol
     # in the max norm (measured: 1.4e-6 in d, 9e-6 in u, for a step that moves d by 0.03 and u
     # by ~1; with tol 1e-14, 2e-8 and 1e-7): well above that and far below the change
     dd = np.max(np.abs(m0.d.vec.FV().NumPy() - m3.d.vec.FV().NumPy()))
@@ -77,18 +84,11 @@ def test_stopping_test_bounds_the_error_in_the_energy_norm():
     saves an iteration.  Fails if the stopping test measured something else (e.g. the
     decrement of the step taken, not at the point returned) or the tolerance were not passed
     on."""
-    import ngsolve as ngs
-
     m1, c1, i1 = _one_step(0, steps=4, tol=1e-8)
     m0, c0, i0 = _one_step(0, steps=4, tol=1e-16)
     assert c1.tol == 1e-8 and c0.tol == 1e-16
     assert i1.newton < i0.newton
-    v = c0.gfx.vec.CreateVector()
-    v.data = c1.gfx.vec - c0.gfx.vec
-    c0.form.AssembleLinearization(c0.gfx.vec)
-    w = v.CreateVector()
-    w.data = c0.form.mat * v
-    err2 = ngs.InnerProduct(v, w) / max(abs(c0.form.Energy(c0.gfx.vec)), 1.0)
+    err2 = _energy_distance2(c0, c1.gfx.vec)
     assert 1e-12 < err2 <= 2e-8          # not the same point, and within the bound
     # the damage of the step (max d 0.45 after four steps) differs by 2e-4 at 1e-8 (by 1e-16
     # at 1e-10)
