@@ -77,15 +77,11 @@ def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
     p.set_d_boundary(1.0)
     m.set_viscous_mode("evolve", dt)
     m.prepare_step(dt)
-    form = m.coupled_form(m._neq)
-    c = m._coupled
-    c.form = form
-    m.x.components[0].vec.data = m.u.vec
-    m.x.components[1].vec.data = m.d.vec
-    x = m.x.vec
+    c = m.coupled_solver()
+    form, x = c.form, c.gfx.vec
     form.AssembleLinearization(x)                        # first call: compile and pattern
     mask = c.free.copy()
-    inv = c._inverse(mask)
+    inv = c.inverse_on(mask)
     r = x.CreateVector()
     w = x.CreateVector()
 
@@ -94,7 +90,7 @@ def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
         form.Apply(x, r)
 
     def factorise():
-        c._inverse(mask)                                 # numeric update, pattern reused
+        c.inverse_on(mask)                               # numeric update, pattern reused
 
     def solve():
         w.data = inv * r
@@ -189,12 +185,18 @@ def step_exponents(rows):
             for k in ("t_step_s", "newton_per_step", "t_per_newton_s", "t_per_a_s")}
 
 
+def band_sizes(text: str) -> list[float]:
+    """The ``--band-h`` list; at least three distinct sizes, or the fit means nothing."""
+    hs = [float(v) for v in text.split(",")]
+    if len(set(hs)) < 3:
+        raise SystemExit(f"--band-h: at least three distinct band sizes are needed for a "
+                         f"fitted exponent, got {text!r}")
+    return hs
+
+
 def main_steps(a):
     taus = [float(v) for v in a.taus.split(",")]
-    hs = [float(v) for v in a.band_h.split(",")]
-    if len(hs) < 3:
-        raise SystemExit(f"--band-h: at least three band sizes are needed for a fitted "
-                         f"exponent, got {len(hs)}")
+    hs = band_sizes(a.band_h)
     window = tuple(float(v) for v in a.window.split(","))
     if len(window) != 2 or not window[0] < window[1]:
         raise SystemExit(f"--window: two crack lengths A0 < A1 are needed, got {a.window!r}")
@@ -248,8 +250,9 @@ def main(argv=None):
         return main_steps(a)
     a.band_h = a.band_h or "0.5,0.25,0.177,0.125,0.1"
     rows = []
+    hs = band_sizes(a.band_h)
     with task_manager(a.threads):
-        for h in (float(v) for v in a.band_h.split(",")):
+        for h in hs:
             row = measure(h, a.repeat)
             rows.append(row)
             print(f"band h {h:6.3f}: dofs {row['dofs']:7d}  assembly {1e3 * row['t_assembly_s']:8.1f} ms"

@@ -301,13 +301,20 @@ class PhaseFieldModel:
         self._xt.vec.data = vec
         return self.admissible(self._xt.components[0].vec)
 
-    def solve_coupled(self, lower: np.ndarray):
-        """Projected Newton on (u, d) from the current fields; the displacement residual is
-        left in ``newton.r`` (reactions)."""
+    def coupled_solver(self) -> ProjectedNewton:
+        """The coupled solver, its functional that of the current viscous mode and its iterate
+        (``x``) the current ``(u, d)``: where :meth:`solve_coupled` starts (benchmarks time
+        its assembly and factorisation from here)."""
         c = self._coupled
         c.form = self.coupled_form(self._neq)
         self.x.components[0].vec.data = self.u.vec
         self.x.components[1].vec.data = self.d.vec
+        return c
+
+    def solve_coupled(self, lower: np.ndarray):
+        """Projected Newton on (u, d) from the current fields; the displacement residual is
+        left in ``newton.r`` (reactions)."""
+        c = self.coupled_solver()
         info = c.solve(lower, self._upper)
         self.u.vec.data = self.x.components[0].vec
         self.d.vec.data = self.x.components[1].vec

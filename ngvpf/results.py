@@ -139,6 +139,9 @@ class HistoryWriter:
             if not new:
                 with open(self.path) as f:
                     self.columns = next(csv.reader(f))
+                added = [k for k in row if k not in self.columns]
+                if added:
+                    self._widen(added)
             else:
                 self.columns = list(row.keys())
         self._f = open(self.path, "a", buffering=1)
@@ -155,6 +158,20 @@ class HistoryWriter:
         self._f.write(buf.getvalue())
         self._f.flush()
         os.fsync(self._f.fileno())
+
+    def _widen(self, added: list[str]):
+        """A history continued by a newer version (resume) with columns its header lacks:
+        the header gains them and the earlier rows get empty fields there, rewritten
+        atomically, so that the new columns are kept instead of being dropped."""
+        with open(self.path, newline="") as f:
+            rows = list(csv.reader(f))
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        self.columns = self.columns + added
+        w.writerow(self.columns)
+        for r in rows[1:]:
+            w.writerow(r + [""] * (len(self.columns) - len(r)))
+        atomic_write_text(self.path, buf.getvalue())
 
     def close(self):
         if self._f is not None:

@@ -310,7 +310,7 @@ class ProjectedNewton:
         self._Ks = gfx.vec.CreateVector()
         self._inv = None
         self._inv_key = None
-        # factorisation on a fixed pattern (see _inverse): the live d-dofs, the copy of the
+        # factorisation on a fixed pattern (see inverse_on): the live d-dofs, the copy of the
         # Hessian that is factorised, its entries that touch live d-dofs, and counters
         self.pattern_rings = pattern_rings
         self._pattern = None
@@ -334,7 +334,7 @@ class ProjectedNewton:
         self._r_chord = gfx.vec.CreateVector()
         self._w_chord = gfx.vec.CreateVector()
 
-    def _inverse(self, mask: np.ndarray):
+    def inverse_on(self, mask: np.ndarray):
         """Inverse of the Hessian on the free dofs ``mask`` (zero on the others).
 
         With ``sparsecholesky`` and ``pattern_rings > 0`` the factorised pattern does not
@@ -385,7 +385,7 @@ class ProjectedNewton:
         return ngs.Projector(ngs.BitArray(mask), True) @ self._inv
 
     def _new_pattern(self, mat, mask):
-        """Live set and pattern for :meth:`_inverse`: the free d-dofs of ``mask`` grown by
+        """Live set and pattern for :meth:`inverse_on`: the free d-dofs of ``mask`` grown by
         ``pattern_rings`` rings of the d-d coupling graph (the Hessian's), within the free dofs."""
         sl = slice(self.offset, self.offset + self.n_d)
         rows, cols, _ = _entries(mat)
@@ -447,7 +447,7 @@ class ProjectedNewton:
             sd[lo] = (lower - d)[lo]
             sd[up] = (upper - d)[up]
             t0 = time.perf_counter()
-            inv = self._inverse(mask)
+            inv = self.inverse_on(mask)
             if lo.any() or up.any():
                 Ks.data = self.form.mat * sv
                 Ks.data += r

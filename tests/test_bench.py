@@ -49,6 +49,18 @@ def _scaling_module():
     return mod
 
 
+def test_scaling_needs_three_band_sizes():
+    """Both modes of ``bench/scaling.py`` fit an exponent only through three or more distinct
+    band sizes (the per-iteration mode fitted one through a single point before)."""
+    sc = _scaling_module()
+    assert sc.band_sizes("0.25,0.177,0.125") == [0.25, 0.177, 0.125]
+    for bad in ("0.25", "0.25,0.125", "0.25,0.25,0.125"):
+        with pytest.raises(SystemExit, match="three distinct band sizes"):
+            sc.band_sizes(bad)
+    with pytest.raises(SystemExit, match="three distinct band sizes"):
+        sc.main(["--band-h", "0.25"])
+
+
 def test_scaling_step_figures_and_exponents():
     """The per-step figures take only the propagation steps with the tip in the window, and
     the fitted exponents recover a known power law; too few steps are refused."""
@@ -119,4 +131,4 @@ def test_scaling_steps_quick_runs_and_reuses(tmp_path):
         r["t_step_s"] for r in case["rows"]]
     two = subprocess.run(cmd[:5] + ["0.25,0.2"] + cmd[6:], cwd=ROOT, capture_output=True,
                          text=True, timeout=60)
-    assert two.returncode != 0 and "at least three band sizes" in two.stderr
+    assert two.returncode != 0 and "at least three distinct band sizes" in two.stderr

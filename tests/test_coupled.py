@@ -117,7 +117,7 @@ def test_one_gradient_per_iteration(monkeypatch):
 
 
 def test_fixed_pattern_inverse_is_the_masked_inverse():
-    """ProjectedNewton._inverse factorises a fixed pattern (free u-dofs and the live d-dofs) and
+    """ProjectedNewton.inverse_on factorises a fixed pattern (free u-dofs and the live d-dofs) and
     eliminates the live d-dofs that the active set fixes: its result must be the inverse of the
     Hessian on the free dofs of the mask, whatever the mask, and the symbolic analysis must be
     redone only when a free d-dof leaves the live set."""
@@ -142,7 +142,7 @@ def test_fixed_pattern_inverse_is_the_masked_inverse():
     before = c.symbolic
     masks = [masked(grown), masked(grown[::2]), masked(grown[1:]), masked(grown[:0])]
     for mask in masks:
-        got.data = c._inverse(mask) * r
+        got.data = c.inverse_on(mask) * r
         ref.data = c.form.mat.Inverse(ngs.BitArray(mask), inverse="sparsecholesky") * r
         g, e = got.FV().NumPy(), ref.FV().NumPy()
         # the same factorisation up to the ordering: agreement to round-off (measured 1e-13
@@ -151,7 +151,7 @@ def test_fixed_pattern_inverse_is_the_masked_inverse():
         assert np.all(g[~mask] == 0.0)
     assert c.symbolic == before + 1                   # all four inside the first live set
     outside = np.setdiff1d(np.flatnonzero(c.free[sl]), np.flatnonzero(c._live))[:1]
-    got.data = c._inverse(masked(np.concatenate([grown, outside]))) * r
+    got.data = c.inverse_on(masked(np.concatenate([grown, outside]))) * r
     assert c.symbolic == before + 2                   # a free d-dof outside: new analysis
 
 
@@ -221,13 +221,13 @@ def test_work_of_a_coupled_step_is_counted(monkeypatch):
     from ngvpf.solvers import ProjectedNewton
 
     calls = {"inverse": 0}
-    original = ProjectedNewton._inverse
+    original = ProjectedNewton.inverse_on
 
     def counting(self, mask):
         calls["inverse"] += 1
         return original(self, mask)
 
-    monkeypatch.setattr(ProjectedNewton, "_inverse", counting)
+    monkeypatch.setattr(ProjectedNewton, "inverse_on", counting)
     m, c, info = _one_step(3, trace=True)
     work = info.coupled_work
     assert work["factorisations"] == calls["inverse"] >= info.newton >= 2

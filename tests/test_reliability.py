@@ -227,3 +227,30 @@ def test_a_run_that_reached_a_stop_resumes_with_a_later_one(tmp_path):
     assert len(h2) == second["steps"] > len(h1)
     assert_rows_close(h2[:len(h1)], h1)
     assert results.read_json(out / "config.json")["loading"]["a_stop"] == 13.0
+
+
+def test_a_resumed_history_gains_the_columns_its_header_lacks(tmp_path):
+    """A history written by an older version is continued by a newer one whose rows carry a
+    column more (a resume across versions): the header gains the column, the earlier rows get
+    an empty field there and the new rows keep their value (before, the value was dropped)."""
+    path = tmp_path / "history.csv"
+    old = results.HistoryWriter(path)
+    old.append({"step": 1, "t": 0.5})
+    old.append({"step": 2, "t": 1.0})
+    old.close()
+    new = results.HistoryWriter(path)
+    new.append({"step": 3, "t": 1.5, "newton": 4})
+    new.append({"step": 4, "t": 2.0, "newton": 3})
+    new.close()
+    lines = path.read_text().splitlines()
+    assert lines[0] == "step,t,newton"
+    assert lines[1] == "1,0.5,"
+    rows = results.read_csv(path)
+    assert [r["step"] for r in rows] == [1, 2, 3, 4]
+    assert [r["newton"] for r in rows] == ["", "", 4.0, 3.0]
+    # a row with the same columns as the header rewrites nothing
+    before = path.read_text()
+    again = results.HistoryWriter(path)
+    again.append({"step": 5, "t": 2.5, "newton": 2})
+    again.close()
+    assert path.read_text() == before + "5,2.5,2\n"
