@@ -62,6 +62,8 @@ CONFIGS = {
     "following": ("default with the factorisation pattern following the active set "
                   "(pattern_rings 0: a new symbolic analysis at every change)",
                   {"pattern_rings": 0}),
+    "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
+                    "(Solver.predict_damage off)", {"predict_damage": False}),
     "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
              {"band_h": 0.177}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "
@@ -209,7 +211,8 @@ def report(name, s, run_dir, t_full=None, a_end=A_RANGE[1]):
           f"(propagation {prop['steps']}) | staggered/step {row['staggered_per_step']:.2f} "
           f"newton/step {row['newton_per_step']:.2f}\n"
           f"{'':10s} per propagation step: {row['t_wall_per_step_ms']:.0f} ms = assembly "
-          f"{row['t_assembly_per_step_ms']:.0f} + factor/solve {row['t_factorisation_per_step_ms']:.0f}"
+          f"{row['t_assembly_per_step_ms']:.0f} + factor/solve "
+          f"{row['t_factorisation_per_step_ms']:.0f}"
           f" + Cv {row['t_cv_update_per_step_ms']:.0f} + d step {row['t_damage_per_step_ms']:.0f}"
           f" (+ rest)\n"
           f"{'':10s} propagation {prop['t_wall']:.0f} s, total {s['wall_time_s']:.0f} s, peak "

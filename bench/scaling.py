@@ -255,14 +255,16 @@ def main(argv=None):
         for h in hs:
             row = measure(h, a.repeat)
             rows.append(row)
-            print(f"band h {h:6.3f}: dofs {row['dofs']:7d}  assembly {1e3 * row['t_assembly_s']:8.1f} ms"
+            print(f"band h {h:6.3f}: dofs {row['dofs']:7d}  assembly "
+                  f"{1e3 * row['t_assembly_s']:8.1f} ms"
                   f"  factorisation {1e3 * row['t_factorisation_s']:8.1f} ms  solve "
                   f"{1e3 * row['t_solve_s']:6.1f} ms  Cv {1e3 * row['t_cv_update_s']:6.1f} ms",
                   flush=True)
     n = np.array([r["dofs"] for r in rows], dtype=float)
     slopes = {k: fit_slope(n, [r[f"t_{k}_s"] for r in rows])
               for k in ("iteration", "assembly", "factorisation", "solve", "cv_update")}
-    print("fitted exponents (time ~ dofs^p): " + ", ".join(f"{k} {v:.2f}" for k, v in slopes.items()))
+    print("fitted exponents (time ~ dofs^p): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in slopes.items()))
     a.out.mkdir(parents=True, exist_ok=True)
     results.write_json(a.out / "scaling.json", {"threads": a.threads, "repeat": a.repeat,
                                                 "rows": rows, "exponents": slopes})

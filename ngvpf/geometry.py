@@ -1,4 +1,9 @@
-"""Meshes of the two specimens.
+"""Specimens and their meshes.
+
+The specimens of the studies are data: TOML files in the repository's ``geometries/``
+directory (``kind = "bar"`` or ``"membrane"`` and a ``[geometry]`` table of the fields of
+:class:`ngvpf.params.BarGeometry` or :class:`ngvpf.params.MembraneGeometry`), read by
+:func:`geometry_spec`.  Meshes:
 
 * the bar: a 1D mesh of ``[0, L]``, fine (``h_fine``) around the centre where the damage band
   forms, graded geometrically to ``h_coarse`` towards the ends, with nodes on the edges of the
@@ -14,9 +19,78 @@ import json
 import os
 from pathlib import Path
 
+import tomllib
+
 import numpy as np
 import ngsolve as ngs
 from netgen.meshing import Element0D, Element1D, Element2D, Mesh as NGMesh, MeshPoint, Pnt
+
+from .params import BarGeometry, MembraneGeometry, ParameterError
+
+#: the geometry dataclass of each ``kind`` of a spec file
+SPEC_KINDS = {"bar": BarGeometry, "membrane": MembraneGeometry}
+
+
+# ---------------------------------------------------------------------------------------------
+# specimen specs (geometries/*.toml)
+# ---------------------------------------------------------------------------------------------
+def geometries_dir() -> Path:
+    """Where named specs are looked up: ``$NGVPF_GEOMETRIES`` or the repository's
+    ``geometries/`` (beside the package, as in a clone with ``pip install -e .``)."""
+    env = os.environ.get("NGVPF_GEOMETRIES")
+    return Path(env) if env else Path(__file__).resolve().parents[1] / "geometries"
+
+
+def spec_names() -> list[str]:
+    """The names of the specs in :func:`geometries_dir` (file names without ``.toml``)."""
+    return sorted(p.stem for p in geometries_dir().glob("*.toml"))
+
+
+def geometry_spec(spec: str | os.PathLike, **changes) -> BarGeometry | MembraneGeometry:
+    """The specimen of a spec file, with ``changes`` to its fields.
+
+    Parameters
+    ----------
+    spec : str or path
+        A name from :func:`geometries_dir` (``"pure_shear"``, the paper's half pure-shear
+        specimen; ``"bar"``, the bar of Fig. 5; see :func:`spec_names`) or the path of a
+        TOML file of the same form: ``kind = "bar" | "membrane"`` and a ``[geometry]`` table.
+    **changes
+        Fields that replace the file's (e.g. ``band_h=0.1``); validated like the file's.
+
+    Returns
+    -------
+    BarGeometry or MembraneGeometry
+        Fields missing from the file take the dataclass defaults; unknown ones are refused.
+    """
+    path = Path(spec)
+    if path.suffix != ".toml":
+        path = geometries_dir() / f"{spec}.toml"
+        if not path.is_file():
+            raise ParameterError(f"geometry spec {str(spec)!r}: no file {path}; the specs there "
+                                 f"are {spec_names()} (set NGVPF_GEOMETRIES to look elsewhere, "
+                                 f"or pass the path of a .toml file)")
+    elif not path.is_file():
+        raise ParameterError(f"geometry spec: no file {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"geometry spec {path}: not valid TOML ({e})") from None
+    unknown = sorted(set(data) - {"kind", "geometry"})
+    if unknown:
+        raise ParameterError(f"geometry spec {path}: unknown key(s) {unknown}; allowed: "
+                             f"'kind' and the table [geometry]")
+    kind = data.get("kind")
+    if kind not in SPEC_KINDS:
+        raise ParameterError(f"geometry spec {path}: kind must be one of "
+                             f"{sorted(SPEC_KINDS)}, got {kind!r}")
+    fields = data.get("geometry", {})
+    if not isinstance(fields, dict):
+        raise ParameterError(f"geometry spec {path}: [geometry] must be a table")
+    try:
+        return SPEC_KINDS[kind].from_dict({**fields, **changes})
+    except ParameterError as e:
+        raise ParameterError(f"geometry spec {path}: {e}") from None
 
 
 def _graded(x0: float, x1: float, h0: float, h1: float, grading: float) -> np.ndarray:

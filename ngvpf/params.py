@@ -44,7 +44,9 @@ def check_real(owner: str, name: str, value, lo=None, hi=None, lo_open=False, hi
     v = float(value)
     lo_s = "-inf" if lo is None else repr(lo)
     hi_s = "inf" if hi is None else repr(hi)
-    rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    left = "(" if lo_open or lo is None else "["
+    right = ")" if hi_open or hi is None else "]"
+    rng = f"{left}{lo_s}, {hi_s}{right}"
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         raise ParameterError(f"{full} = {value!r} is not finite; allowed range {rng}")
     bad = ((lo is not None and (v < lo or (lo_open and v == lo)))
@@ -315,6 +317,9 @@ class Solver(_Params):
     predictor : bool
         Start each step from the linear extrapolation of the last two states (in time, within a
         phase); the solution does not depend on it, only the iteration count.
+    predict_damage : bool
+        With ``predictor``: extrapolate ``d`` too (within ``[d_n, 1]``); off, each step starts
+        from ``d = d_n`` and only ``u`` is extrapolated.
     scheme : str
         ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
         ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
@@ -357,6 +362,7 @@ class Solver(_Params):
     pattern_rings: int = 3
     time_scheme: str = "euler"
     predictor: bool = True
+    predict_damage: bool = True
     scheme: str = "staggered"
     viscous_scheme: str = "implicit"
     cv_tol: float = 1e-6
@@ -369,6 +375,7 @@ class Solver(_Params):
         check_choice(o, "scheme", self.scheme, {"staggered", "coupled"})
         check_choice(o, "time_scheme", self.time_scheme, {"euler", "bdf2"})
         _set(self, "predictor", check_bool(o, "predictor", self.predictor))
+        _set(self, "predict_damage", check_bool(o, "predict_damage", self.predict_damage))
         check_choice(o, "compile", self.compile, {"none", "fast", "real"})
         check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
         if self.viscous_scheme == "rk5" and self.scheme != "staggered":
@@ -379,9 +386,11 @@ class Solver(_Params):
         _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
         _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
                                            lo_open=True))
-        _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2, lo_open=True))
+        _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2,
+                                            lo_open=True))
         _set(self, "newton_maxit", check_int(o, "newton_maxit", self.newton_maxit, 1, 1000))
-        _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5, lo_open=True))
+        _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5,
+                                             lo_open=True))
         _set(self, "stagger_maxit", check_int(o, "stagger_maxit", self.stagger_maxit, 1, 100000))
         _set(self, "kkt_tol", check_real(o, "kkt_tol", self.kkt_tol, 0.0, 1e-2, lo_open=True))
         _set(self, "pdas_maxit", check_int(o, "pdas_maxit", self.pdas_maxit, 1, 10000))

@@ -251,7 +251,8 @@ def tearing_vs_prestretch(rows, path):
     lam = sorted(analytic)
     ax.plot(lam, [analytic[l] for l in lam], "k*", ms=9, label="eq. (25)")
     ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("tearing energy (half domain)")
-    ax.legend(fontsize=7), ax.set_title("Fig. 15: $\\Gamma$, $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
+    ax.legend(fontsize=7)
+    ax.set_title("Fig. 15: $\\Gamma$, $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
     _done(fig, path)
 
 
@@ -277,7 +278,8 @@ def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
 def prenotched_curves(curves: dict, rows, tau, path):
     """Figs. 17 / 18a: nominal stress vs stretch per rate; onset (star) and peak (circle)."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    for (rate, (l, P)), row in zip(sorted(curves.items()), sorted(rows, key=lambda r: r["lambdadot"])):
+    by_rate = sorted(rows, key=lambda r: r["lambdadot"])
+    for (rate, (l, P)), row in zip(sorted(curves.items()), by_rate):
         line, = ax.plot(l, P, label=f"$\\dot\\lambda$ = {rate:g}")
         if row["onset_stretch"] is not None:
             ax.plot(row["onset_stretch"], row["onset_stress"], "*", color=line.get_color(), ms=9)
@@ -296,7 +298,8 @@ def prenotched_powers(rows, regimes, path):
     x = [r["lambdadot"] for r in rows]
     for key, st, lab in (("P_ela_rel", "-", "$P_{ela}$"), ("P_v_rel", ":", "$P_v$"),
                          ("P_f_rel", "--", "$P_f$")):
-        ax.semilogx(x, [r[f"onset_{key}"] for r in rows], "k" + st, marker="o", label=lab + " onset")
+        ax.semilogx(x, [r[f"onset_{key}"] for r in rows], "k" + st, marker="o",
+                    label=lab + " onset")
         ax.semilogx(x, [r[f"peak_{key}"] for r in rows], "C3" + st, marker="o", mfc="none",
                     label=lab + " peak")
     if regimes:

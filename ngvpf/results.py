@@ -153,8 +153,8 @@ class HistoryWriter:
         if self._f is None:
             self._open(row)
         buf = io.StringIO()
-        csv.DictWriter(buf, self.columns, extrasaction="ignore",
-                       lineterminator="\n").writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+        csv.DictWriter(buf, self.columns, extrasaction="ignore", lineterminator="\n").writerow(
+            {k: _fmt(row.get(k, "")) for k in self.columns})
         self._f.write(buf.getvalue())
         self._f.flush()
         os.fsync(self._f.fileno())

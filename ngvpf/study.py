@@ -96,7 +96,8 @@ def finished_run(root: Path, config, free=(("loading", "a_stop"),) + TIME_LIMIT)
     """The finished run (``summary.json`` status ``ok``) under ``root`` that describes
     ``config`` up to the fields ``free`` (``(section, field)`` pairs; by default the crack length
     and the time that end a cutting run), the one that got furthest (``a_final``) if several
-    do; ``None`` if there is none.  Lets a study plot the cases that have been run, full or shortened."""
+    do; ``None`` if there is none.  Lets a study plot the cases that have been run, full or
+    shortened."""
     best, best_a = None, -math.inf
     if not root.is_dir():
         return None

@@ -9,8 +9,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ngvpf import plots, results  # noqa: E402
-from ngvpf.params import (Discretisation, Material, MembraneGeometry,  # noqa: E402
-                          PrenotchedLoading, PrenotchedRun, Solver)
+from ngvpf.geometry import geometry_spec  # noqa: E402
+from ngvpf.params import (Discretisation, Material, PrenotchedLoading,  # noqa: E402
+                          PrenotchedRun, Solver)
 from ngvpf.study import run_cases, study_parser, write_study_summary  # noqa: E402
 
 
@@ -29,12 +30,13 @@ def prenotched_config(lambdadot: float, tau: float, beta: float = 5.0, chi: floa
     solver = dict(dt0=1e-3, dt_max=50.0, scheme="coupled", compile="real", time_scheme="bdf2",
                   dd_target=0.1, dd_max=0.2, newton_tol=1e-14)
     if quick:
-        geom.update(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5, coarse_h=3.0)
         load.update(dlam_max=0.01)
         solver.update(compile="fast")
     solver.update(solver_changes)
     return PrenotchedRun(material=Material(beta=beta, chi=chi, tau=tau),
-                         geometry=MembraneGeometry(**geom), discretisation=Discretisation(),
+                         geometry=geometry_spec("pure_shear_reduced" if quick else "pure_shear",
+                                                **geom),
+                         discretisation=Discretisation(),
                          solver=Solver(**solver), loading=PrenotchedLoading(**load))
 
 

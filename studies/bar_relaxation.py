@@ -25,7 +25,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ngvpf import plots, results  # noqa: E402
-from ngvpf.params import BarGeometry, BarLoading, BarRun, Discretisation, Material  # noqa: E402
+from ngvpf.geometry import geometry_spec  # noqa: E402
+from ngvpf.params import BarLoading, BarRun, Discretisation, Material  # noqa: E402
 from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
 
 LEVELS = (1.5, 2.0, 3.0, 4.0)
@@ -35,8 +36,7 @@ def configs(quick: bool = False) -> dict:
     """One run per stretch level.  The bar stays homogeneous (no damage, no weak spot), so a
     coarse mesh is exact; the hold step (first-order viscous update) sets the accuracy."""
     mat = Material(beta=1.0, chi=math.inf, tau=1.0)
-    geom = BarGeometry(length=4.0, h_fine=0.5, fine_half_width=1.0, h_coarse=1.0,
-                       weak_width=0.5, weak_factor=1.0)
+    geom = geometry_spec("bar_homogeneous")
     hold_dt = 1e-2 if quick else 2e-3
     hold = 2.0 if quick else 5.0
     return {f"level_{lev:g}": BarRun(material=mat, geometry=geom,

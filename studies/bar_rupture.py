@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ngvpf import energies, plots, results  # noqa: E402
 from ngvpf.kinematics import Sym3  # noqa: E402
-from ngvpf.params import BarGeometry, BarLoading, BarRun, Material, Solver  # noqa: E402
+from ngvpf.geometry import geometry_spec  # noqa: E402
+from ngvpf.params import BarLoading, BarRun, Material, Solver  # noqa: E402
 from ngvpf.study import main_guard, run_cases, study_parser, write_study_summary  # noqa: E402
 
 RATES_TAU_V = (0.1, 1.0, 10.0)
@@ -38,15 +39,12 @@ MATERIAL = Material(beta=5.0, chi=15.0, tau=10.0)
 def rupture_config(rate_tau_v: float, quick: bool = False, **changes) -> BarRun:
     """The converged default (or the quick one) for one rate; ``changes`` may replace
     ``geometry``, ``loading`` or ``solver`` fields as dicts."""
-    geom = dict(length=40.0, h_fine=0.04, fine_half_width=3.0, h_coarse=0.5)
     load = dict(kind="rate", rate=rate_tau_v / MATERIAL.tau, dlog_max=4e-3)
     solver = dict(balance_tol=0.02)
-    if quick:
-        geom.update(length=20.0, h_fine=0.08, h_coarse=1.0)
-    geom.update(changes.get("geometry", {}))
     load.update(changes.get("loading", {}))
     solver.update(changes.get("solver", {}))
-    return BarRun(material=MATERIAL, geometry=BarGeometry(**geom), loading=BarLoading(**load),
+    geom = geometry_spec("bar_reduced" if quick else "bar", **changes.get("geometry", {}))
+    return BarRun(material=MATERIAL, geometry=geom, loading=BarLoading(**load),
                   solver=Solver(**solver))
 
 

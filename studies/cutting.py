@@ -29,30 +29,36 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ngvpf import plots, results  # noqa: E402
-from ngvpf.params import (CuttingLoading, CuttingRun, Discretisation, Material,  # noqa: E402
-                          MembraneGeometry, Solver)
+from ngvpf.geometry import geometry_spec  # noqa: E402
+from ngvpf.params import CuttingLoading, CuttingRun, Discretisation, Material, Solver  # noqa: E402
 from ngvpf.runner import run  # noqa: E402
 from ngvpf.study import main_guard, progress_printer, study_parser  # noqa: E402
 
 #: the default run: elastic limit of the paper's base case (chi = 15, lambda_pre = 2)
-DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1, dt=None,
-                band_mesh="free")
+DEFAULTS = dict(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, order=1, dt=None)
 
 
-def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, order=1,
-                   dt=None, quick=False, band_mesh="free",
-                   band_diagonal="alternating", band_h_across=None,
+def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, order=1,
+                   dt=None, quick=False, band_mesh=None,
+                   band_diagonal=None, band_h_across=None, specimen=None,
                    **solver_changes) -> CuttingRun:
     """The cutting run with the given parameters.
 
     ``dt = None`` lets the step follow the damage rate (``dd_target``); a number fixes the step
-    (for convergence sequences).  ``quick``: a reduced specimen for tests and demos (half width
-    20, height 30, initial crack 5, band 1.5 wide, crack stopped at a = 20), not the paper's.
+    (for convergence sequences).  ``specimen``: a spec of ``geometries/`` or the path of a
+    spec file (:func:`ngvpf.geometry.geometry_spec`); by default ``pure_shear``, the paper's,
+    or with ``quick`` ``pure_shear_reduced``, a reduced specimen for tests and demos (half
+    width 20, height 30, initial crack 5, band 1.5 wide, crack stopped at a = 20), not the
+    paper's.  The band options (``band_h`` ...) replace the specimen's; ``None`` keeps them
+    (``pure_shear``: a free band h 0.25).
     A band coarser than 0.25 is not a shortcut: at 0.5 the crack does not run at all at
     lambda_pre = 2 (the tip is too blunt to reach the damage threshold).
     """
-    geom = dict(band_h=band_h, band_mesh=band_mesh, band_diagonal=band_diagonal,
-                band_h_across=band_h_across)
+    geom = {k: v for k, v in dict(band_h=band_h, band_mesh=band_mesh,
+                                  band_diagonal=band_diagonal,
+                                  band_h_across=band_h_across).items() if v is not None}
+    if specimen is None:
+        specimen = "pure_shear_reduced" if quick else "pure_shear"
     load = dict(lambda_pre=lambda_pre)
     # converged step control: BDF2 with at most ~0.1 change of d per step (tested: 0.25 % from
     # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that).
@@ -62,8 +68,6 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
     solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
                   dd_target=0.1, dd_max=0.2, newton_tol=1e-10)
     if quick:
-        geom.update(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5,
-                    coarse_h=3.0)
         load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")
     if dt is not None:
@@ -74,7 +78,7 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=0.25, ord
                       balance_tol=1.0)
     solver.update(solver_changes)
     return CuttingRun(material=Material(beta=beta, chi=chi, tau=tau),
-                      geometry=MembraneGeometry(**geom),
+                      geometry=geometry_spec(specimen, **geom),
                       discretisation=Discretisation(order_u=order),
                       solver=Solver(**solver), loading=CuttingLoading(**load))
 
@@ -93,16 +97,21 @@ def main(argv=None):
     p.add_argument("--beta", type=float, default=DEFAULTS["beta"])
     p.add_argument("--chi", type=float, default=DEFAULTS["chi"])
     p.add_argument("--tau", type=float, default=DEFAULTS["tau"])
-    p.add_argument("--band-h", type=float, default=DEFAULTS["band_h"])
-    p.add_argument("--band-mesh", choices=("free", "structured"), default=DEFAULTS["band_mesh"],
+    p.add_argument("--specimen", default=None,
+                   help="a spec of geometries/ or the path of a .toml spec file (default: "
+                        "pure_shear, the paper's; quick: pure_shear_reduced)")
+    p.add_argument("--band-h", type=float, default=None,
+                   help="element size in the band (default: the specimen's, pure_shear 0.25)")
+    p.add_argument("--band-mesh", choices=("free", "structured"), default=None,
                    help="band meshed by netgen (free) or in squares cut by a diagonal "
-                        "(structured)")
+                        "(structured); default: the specimen's, pure_shear free")
     p.add_argument("--band-diagonal", choices=("alternating", "rising", "falling"),
-                   default="alternating",
-                   help="the diagonal of a structured band's squares")
+                   default=None,
+                   help="the diagonal of a structured band's squares (default: the "
+                        "specimen's, pure_shear alternating)")
     p.add_argument("--band-h-across", type=float, default=None,
                    help="column width of a structured band, across the crack line (default: "
-                        "the band h, squares)")
+                        "the specimen's, pure_shear the band h, squares)")
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,
@@ -115,7 +124,8 @@ def main(argv=None):
     args = p.parse_args(argv)
     cfg = cutting_config(args.lambda_pre, args.beta, args.chi, args.tau, args.band_h,
                          args.order, args.dt, quick=args.quick, band_mesh=args.band_mesh,
-                         band_diagonal=args.band_diagonal, band_h_across=args.band_h_across)
+                         band_diagonal=args.band_diagonal, band_h_across=args.band_h_across,
+                         specimen=args.specimen)
     if args.a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=args.a_stop))
     if args.t_max is not None:

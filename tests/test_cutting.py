@@ -125,7 +125,8 @@ def test_cutting_input_checks():
         CuttingLoading(lambda_pre=0.9)
     with pytest.raises(ParameterError, match=r"stores psi_pre = .* >= 3 chi/4"):
         CuttingRun(material=Material(chi=2.0), loading=CuttingLoading(lambda_pre=3.0))
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.crack_length = 120.0 is out of range"):
+    with pytest.raises(ParameterError,
+                       match=r"MembraneGeometry.crack_length = 120.0 is out of range"):
         MembraneGeometry(crack_length=120.0)
     with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h = 0.6 is out of range"):
         MembraneGeometry(band_h=0.6)

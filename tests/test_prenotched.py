@@ -10,7 +10,8 @@ from ngvpf.params import ParameterError, PrenotchedLoading, PrenotchedRun, Mater
 
 
 def test_prenotched_input_checks():
-    with pytest.raises(ParameterError, match=r"PrenotchedLoading.lambdadot = -0.01 is out of range"):
+    with pytest.raises(ParameterError,
+                       match=r"PrenotchedLoading.lambdadot = -0.01 is out of range"):
         PrenotchedLoading(lambdadot=-0.01)
     with pytest.raises(ParameterError, match=r"PrenotchedLoading.lambdadot = 0.0 is out of range"):
         PrenotchedLoading(lambdadot=0.0)

@@ -100,3 +100,8 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     u_expected = -theta_used * prev.vec.FV().NumPy()
     assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2 + 0.1 * theta_used)
+    # Solver.predict_damage = False: the same start for u, d left at d_n
+    m.restore()
+    assert p.set_load(0.0, 1.0, damage=False) == theta_used
+    assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2)

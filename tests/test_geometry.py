@@ -1,0 +1,99 @@
+"""The specimen specs of ``geometries/`` and their loader :func:`ngvpf.geometry.geometry_spec`."""
+import pytest
+
+from ngvpf.geometry import geometries_dir, geometry_spec, membrane_mesh, spec_names
+from ngvpf.params import BarGeometry, MembraneGeometry, ParameterError
+
+SHIPPED = {"pure_shear": MembraneGeometry, "pure_shear_reduced": MembraneGeometry,
+           "bar": BarGeometry, "bar_reduced": BarGeometry, "bar_homogeneous": BarGeometry}
+
+
+def test_every_shipped_spec_loads_as_its_kind():
+    assert set(spec_names()) == set(SHIPPED)
+    for name, cls in SHIPPED.items():
+        assert type(geometry_spec(name)) is cls, name
+
+
+def test_the_paper_specimen_is_the_dataclass_default():
+    # MODEL.md: [0, 40] x [0, 100], a0 = 10.  The dataclass defaults and the spec file say the
+    # same; this keeps them from drifting apart
+    g = geometry_spec("pure_shear")
+    assert g == MembraneGeometry()
+    assert (g.half_width, g.height, g.crack_length) == (40.0, 100.0, 10.0)
+    b = geometry_spec("bar")
+    assert (b.length, b.weak_factor) == (40.0, 0.99)        # Fig. 5: 1 % weaker centre
+
+
+def test_changes_replace_fields_and_are_validated():
+    g = geometry_spec("pure_shear", band_h=0.1, band_mesh="structured")
+    assert (g.band_h, g.band_mesh, g.height) == (0.1, "structured", 100.0)
+    with pytest.raises(ParameterError, match=r"band_h = 0.9 is out of range.*\(0.0, 0.5\]"):
+        geometry_spec("pure_shear", band_h=0.9)
+    with pytest.raises(ParameterError, match=r"unknown key.*\['thickness'\]"):
+        geometry_spec("bar", thickness=1.0)
+
+
+def test_an_unknown_name_lists_the_specs_there():
+    with pytest.raises(ParameterError, match=r"'pure_sheer'.*pure_shear_reduced"):
+        geometry_spec("pure_sheer")
+
+
+def test_a_spec_file_of_ones_own(tmp_path, monkeypatch):
+    f = tmp_path / "wide.toml"
+    f.write_text('kind = "membrane"\n[geometry]\nhalf_width = 60.0\nheight = 50.0\n')
+    g = geometry_spec(f)
+    # the fields the file leaves out take the dataclass defaults
+    assert (g.half_width, g.height, g.band_h) == (60.0, 50.0, MembraneGeometry().band_h)
+    # a directory of one's own, by name
+    monkeypatch.setenv("NGVPF_GEOMETRIES", str(tmp_path))
+    assert geometries_dir() == tmp_path and spec_names() == ["wide"]
+    assert geometry_spec("wide") == g
+
+
+@pytest.mark.parametrize("text, message", [
+    ('kind = "plate"\n[geometry]\n', r"kind must be one of \['bar', 'membrane'\], got 'plate'"),
+    ('[geometry]\nlength = 10.0\n', r"kind must be one of .* got None"),
+    ('kind = "bar"\nlength = 10.0\n', r"unknown key\(s\) \['length'\]"),
+    ('kind = "bar"\ngeometry = 3\n', r"\[geometry\] must be a table"),
+    ('kind = "bar"\n[geometry]\nlength = 10.0\nh_fine = \n', r"not valid TOML"),
+    ('kind = "bar"\n[geometry]\nlength = 2.0\n', r"BarGeometry.length = 2.0 is out of range"),
+])
+def test_a_bad_spec_file_is_refused_with_its_path(tmp_path, text, message):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ParameterError, match=message) as e:
+        geometry_spec(f)
+    assert str(f) in str(e.value)
+    with pytest.raises(ParameterError, match="no file"):
+        geometry_spec(tmp_path / "missing.toml")
+
+
+def test_the_reduced_specimen_meshes_with_its_named_boundaries(tmp_path, monkeypatch):
+    monkeypatch.setenv("NGVPF_MESH_CACHE", str(tmp_path))
+    g = geometry_spec("pure_shear_reduced")
+    mesh = membrane_mesh(g)
+    # (netgen names the internal edges between the band and the rest "default")
+    assert {"clamp", "crack", "ligament", "top", "bottom"} <= set(mesh.GetBoundaries())
+    xs = [v.point[0] for v in mesh.vertices]
+    ys = [v.point[1] for v in mesh.vertices]
+    assert (min(xs), max(xs), min(ys), max(ys)) == pytest.approx((0.0, 20.0, 0.0, 30.0))
+
+
+def test_the_cutting_study_takes_its_specimen_from_a_spec(tmp_path):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    assert cutting_config().geometry == geometry_spec("pure_shear")
+    assert cutting_config(quick=True).geometry == geometry_spec("pure_shear_reduced")
+    # the band options replace the specimen's; the others are the spec file's
+    f = tmp_path / "short.toml"
+    f.write_text('kind = "membrane"\n[geometry]\nheight = 60.0\nband_h = 0.177\n'
+                 'band_mesh = "structured"\n')
+    g = cutting_config(specimen=f).geometry
+    assert (g.height, g.band_h, g.band_mesh) == (60.0, 0.177, "structured")
+    g = cutting_config(specimen=f, band_h=0.125).geometry
+    assert (g.height, g.band_h, g.band_mesh) == (60.0, 0.125, "structured")
+    # a bar is no specimen for a cutting run
+    with pytest.raises(ParameterError, match="geometry"):
+        cutting_config(specimen="bar")
