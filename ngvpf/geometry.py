@@ -17,9 +17,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from pathlib import Path
-
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import ngsolve as ngs

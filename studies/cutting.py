@@ -64,7 +64,7 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, ord
     # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that).
     # The coupled Newton stops at a squared decrement of 1e-10 |E|: against 1e-14 the crack
     # history is the same to 1.5e-5 (band h 0.25, both cases; viscous h 0.125) with 11-17 %
-    # fewer Newton iterations per step (README, "Stop 19")
+    # fewer Newton iterations per step (bench/PERFORMANCE.md, "Stop 19")
     solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
                   dd_target=0.1, dd_max=0.2, newton_tol=1e-10)
     if quick:
