@@ -63,7 +63,7 @@ CONFIGS = {
                   "(pattern_rings 0: a new symbolic analysis at every change)",
                   {"pattern_rings": 0}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
-                    "(Solver.predict_damage off)", {"predict_damage": False}),
+                    "(Solver.predictor_d_max 0)", {"predictor_d_max": 0.0}),
     "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
              {"band_h": 0.177}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "

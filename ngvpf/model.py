@@ -535,11 +535,14 @@ class PhaseFieldModel:
         self.cv.accept()
         self._rates_n = self._rates_new
 
-    def predict_damage(self, theta: float):
-        """Start the step from ``d_n + theta (d_n - d_(n-1))`` within ``[d_n, 1]`` (free dofs)."""
+    def predict_damage(self, theta: float, d_max: float = 1.0):
+        """Start the step from ``d_n + theta (d_n - d_(n-1))`` within ``[d_n, max(d_n, d_max)]``
+        (free dofs): with ``d_max < 1`` the extrapolation does not break a node that is not
+        broken yet; ``d_max = 0`` leaves ``d = d_n``."""
         dn = self.d_n.vec.FV().NumPy()
         d = self.d.vec.FV().NumPy()
-        guess = np.clip(dn + theta * (dn - self.d_prev.FV().NumPy()), dn, 1.0)
+        guess = np.clip(dn + theta * (dn - self.d_prev.FV().NumPy()), dn,
+                        np.maximum(dn, min(d_max, 1.0)))
         d[self.free_d] = guess[self.free_d]
 
     def restore(self):

@@ -317,9 +317,13 @@ class Solver(_Params):
     predictor : bool
         Start each step from the linear extrapolation of the last two states (in time, within a
         phase); the solution does not depend on it, only the iteration count.
-    predict_damage : bool
-        With ``predictor``: extrapolate ``d`` too (within ``[d_n, 1]``); off, each step starts
-        from ``d = d_n`` and only ``u`` is extrapolated.
+    predictor_d_max : float
+        With ``predictor``: the extrapolated ``d`` of a dof is at most
+        ``max(d_n, predictor_d_max)``; in ``[0, 1]``.  ``1``: the plain linear extrapolation (within ``[d_n, 1]``); below 1 it
+        does not break a node that is not broken yet (the displacement of a fully broken node
+        is held by the residual stiffness only, and a start that frees it costs the coupled
+        Newton shortened and slowly converging iterations); ``0``: each step starts from
+        ``d = d_n``, only ``u`` extrapolated.
     scheme : str
         ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
         ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
@@ -362,7 +366,7 @@ class Solver(_Params):
     pattern_rings: int = 3
     time_scheme: str = "euler"
     predictor: bool = True
-    predict_damage: bool = True
+    predictor_d_max: float = 1.0
     scheme: str = "staggered"
     viscous_scheme: str = "implicit"
     cv_tol: float = 1e-6
@@ -375,7 +379,8 @@ class Solver(_Params):
         check_choice(o, "scheme", self.scheme, {"staggered", "coupled"})
         check_choice(o, "time_scheme", self.time_scheme, {"euler", "bdf2"})
         _set(self, "predictor", check_bool(o, "predictor", self.predictor))
-        _set(self, "predict_damage", check_bool(o, "predict_damage", self.predict_damage))
+        _set(self, "predictor_d_max", check_real(o, "predictor_d_max", self.predictor_d_max,
+                                                 0.0, 1.0))
         check_choice(o, "compile", self.compile, {"none", "fast", "real"})
         check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
         if self.viscous_scheme == "rk5" and self.scheme != "staggered":

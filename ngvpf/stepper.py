@@ -106,7 +106,7 @@ class Stepper:
         ubar_old = p.ubar_n
         theta = dt / self.dt_prev if (self.solver.predictor and self.phase_steps > 0) else 0.0
         theta_used = p.set_load(phase.load(self.t + dt), theta,
-                                damage=self.solver.predict_damage)
+                                d_max=self.solver.predictor_d_max)
         # the predictor shortened to keep the start admissible (LoadedProblem.set_load)
         self._predictor_shortened = theta_used < theta
         if phase.d_boundary is not None:

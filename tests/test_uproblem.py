@@ -100,8 +100,16 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     u_expected = -theta_used * prev.vec.FV().NumPy()
     assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2 + 0.1 * theta_used)
-    # Solver.predict_damage = False: the same start for u, d left at d_n
+    # Solver.predictor_d_max: the same start for u; d at most max(d_n, d_max) (0: d = d_n)
+    d_ext = 0.2 + 0.1 * theta_used
+    for d_max, d_start in ((0.0, 0.2), (0.25, min(0.25, d_ext)), (1.0, d_ext)):
+        m.restore()
+        assert p.set_load(0.0, 1.0, d_max=d_max) == theta_used
+        assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
+        assert np.allclose(m.d.vec.FV().NumPy()[free], d_start)
+    # a dof already above the cap keeps d_n: not extrapolated, never below d_n
+    m.d_n.vec.FV().NumPy()[free] = 0.995
+    m.d_prev.FV().NumPy()[free] = 0.99
     m.restore()
-    assert p.set_load(0.0, 1.0, damage=False) == theta_used
-    assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
-    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2)
+    p.set_load(0.0, 1.0, d_max=0.99)
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.995)
