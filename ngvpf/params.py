@@ -319,11 +319,11 @@ class Solver(_Params):
         phase); the solution does not depend on it, only the iteration count.
     predictor_d_max : float
         With ``predictor``: the extrapolated ``d`` of a dof is at most
-        ``max(d_n, predictor_d_max)``; in ``[0, 1]``.  ``1``: the plain linear extrapolation (within ``[d_n, 1]``); below 1 it
-        does not break a node that is not broken yet (the displacement of a fully broken node
-        is held by the residual stiffness only, and a start that frees it costs the coupled
-        Newton shortened and slowly converging iterations); ``0``: each step starts from
-        ``d = d_n``, only ``u`` extrapolated.
+        ``max(d_n, predictor_d_max)``; in ``[0, 1]``.  ``1``: the plain linear extrapolation
+        (within ``[d_n, 1]``); below 1 it does not break a node that is not broken yet (whose
+        displacement the residual stiffness alone would then hold); ``0``: each step starts
+        from ``d = d_n``, only ``u`` extrapolated.  Measured on the cutting runs
+        (``bench/PERFORMANCE.md``, stop 21): neither 0 nor 0.99 is cheaper on every band.
     scheme : str
         ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
         ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
