@@ -64,6 +64,8 @@ CONFIGS = {
                   {"pattern_rings": 0}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
                     "(Solver.predictor_d_max 0)", {"predictor_d_max": 0.0}),
+    "p2": ("default with P2 displacements (d stays P1): band h 0.25, coupled, BDF2, adaptive "
+           "dt", {"order": 2}),
     "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
              {"band_h": 0.177}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "

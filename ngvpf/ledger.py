@@ -8,7 +8,12 @@ Per accepted step (time-discrete, first order like the scheme itself):
 * damage-viscous dissipation ``D_d += 3 chi/(2 dt) int (d - d_n)^2``;
 * external work ``W += (R_n + R_{n+1})/2 (ubar_{n+1} - ubar_n)`` (trapezoid of the reaction
   ``R`` conjugate to the prescribed displacement ``ubar``);
-* balance residual ``W - (E - E_0) - (E_f - E_f0) - D_v - D_d``.
+* energy released by instabilities ``D_snap``: in a step whose coupled solve left a point of
+  negative curvature (:class:`ngvpf.solvers.ProjectedNewton`), the displacement jumps to a
+  state of lower energy at (nearly) fixed damage and viscous strain; the quasi-static model has
+  no term for the energy it releases (it would go to inertia and be damped), so the step's
+  balance residual, if positive, is booked here instead of counting as an error;
+* balance residual ``W - (E - E_0) - (E_f - E_f0) - D_v - D_d - D_snap``.
 
 The residual vanishes as ``dt -> 0``; its size measures the time-discretisation error.
 """
@@ -22,6 +27,7 @@ class Ledger:
     W_ext: float = 0.0
     D_v: float = 0.0
     D_d: float = 0.0
+    D_snap: float = 0.0
     E0: float = 0.0
     Ef0: float = 0.0
     E: float = 0.0
@@ -29,27 +35,29 @@ class Ledger:
 
     def start(self, E: float, Ef: float):
         """(Re)start the books at the current state."""
-        self.W_ext = self.D_v = self.D_d = 0.0
+        self.W_ext = self.D_v = self.D_d = self.D_snap = 0.0
         self.E0 = self.E = E
         self.Ef0 = self.Ef = Ef
 
-    def book(self, E: float, Ef: float, D_v: float, D_d: float, dW: float):
+    def book(self, E: float, Ef: float, D_v: float, D_d: float, dW: float,
+             D_snap: float = 0.0):
         self.E, self.Ef = E, Ef
         self.D_v += D_v
         self.D_d += D_d
+        self.D_snap += D_snap
         self.W_ext += dW
 
     @property
     def dissipated(self) -> float:
         """Everything that left the stored energy: fracture energy growth and dissipation."""
-        return (self.Ef - self.Ef0) + self.D_v + self.D_d
+        return (self.Ef - self.Ef0) + self.D_v + self.D_d + self.D_snap
 
     @property
     def residual(self) -> float:
         return self.W_ext - (self.E - self.E0) - self.dissipated
 
     def row(self) -> dict:
-        return {"W_ext": self.W_ext, "D_v": self.D_v, "D_d": self.D_d,
+        return {"W_ext": self.W_ext, "D_v": self.D_v, "D_d": self.D_d, "D_snap": self.D_snap,
                 "W_frac": self.Ef - self.Ef0, "balance": self.residual}
 
     def state(self) -> dict:

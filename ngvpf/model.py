@@ -65,7 +65,7 @@ class StepInfo:
     decrement: float = 0.0
     coupled_fallback: bool = False
     #: work of the coupled solve (:class:`~ngvpf.solvers.CoupledInfo`): factorisations,
-    #: halvings, short_steps, chords; empty for a staggered step
+    #: halvings, short_steps, chords, negative_curvature; empty for a staggered step
     coupled_work: dict = field(default_factory=dict)
 
 
@@ -437,10 +437,14 @@ class PhaseFieldModel:
         return DamageInfo(its, kkt, n_in, n_up)
 
     def staggered_step(self, dt: float, damage: bool = True,
-                       dt_prev: float | None = None) -> StepInfo:
+                       dt_prev: float | None = None,
+                       negative_curvature: bool = False) -> StepInfo:
         """Solve the incremental problem of a step of length ``dt`` from the stored state
         ``(u_n, d_n, Cv_n)``; the Dirichlet values must already be set in ``self.u``.
         ``dt_prev``: length of the previous step of the same phase (BDF2), or ``None``.
+        ``negative_curvature``: the coupled solve may leave points of negative curvature
+        instead of failing (:class:`~ngvpf.solvers.ProjectedNewton`; the count is
+        ``coupled_work["negative_curvature"]``).
 
         Raises :class:`SolverError` if any part fails or the alternation does not converge.
         """
@@ -450,6 +454,7 @@ class PhaseFieldModel:
         self.d_start.data = self.d.vec
         lower = self.d_n.vec.FV().NumPy().copy()
         if self._coupled is not None and damage:
+            self._coupled.negative_curvature = negative_curvature
             try:
                 cinfo = self.solve_coupled(lower)
                 info.staggered = 0

@@ -290,6 +290,19 @@ class Solver(_Params):
         Factor applied on a rejected step, in ``(0, 1)``.
     max_cuts : int
         Consecutive cuts of one step before the run stops with an error.
+    snap : bool
+        ``scheme = "coupled"``: a step that has been cut ``snap_after_cuts`` times, or has no
+        cut left (``max_cuts`` reached or ``dt_min`` ahead), may leave a point where the
+        Hessian has negative curvature (the step ``p`` of the Newton system with
+        ``p . K p < 0``) along ``-p`` instead of failing
+        (:class:`~ngvpf.solvers.ProjectedNewton`): an instability of the displacement, e.g. a
+        nearly broken element folding in the crack's wake, which no cut of the step removes.
+        The energy it releases is booked as the dissipation ``D_snap`` (history column; the
+        quasi-static model has no other term for it).  The first attempts keep failing on
+        negative curvature so that a step too long for the path is cut rather than snapped.
+        ``False``: such a step fails, and the run stops once it has no cut left.
+    snap_after_cuts : int
+        See ``snap``; in ``[0, 100]``.
     dd_max : float
         Largest allowed change of ``d`` in one step (max norm); a larger one rejects the step.
     dd_target : float
@@ -358,6 +371,8 @@ class Solver(_Params):
     dt_grow: float = 1.25
     dt_cut: float = 0.5
     max_cuts: int = 12
+    snap: bool = True
+    snap_after_cuts: int = 2
     dd_max: float = 0.1
     dd_target: float = 0.05
     easy_iterations: int = 6
@@ -405,6 +420,9 @@ class Solver(_Params):
         _set(self, "dt_grow", check_real(o, "dt_grow", self.dt_grow, 1.0, 4.0))
         _set(self, "dt_cut", check_real(o, "dt_cut", self.dt_cut, 0.0, 1.0, True, True))
         _set(self, "max_cuts", check_int(o, "max_cuts", self.max_cuts, 0, 100))
+        _set(self, "snap", check_bool(o, "snap", self.snap))
+        _set(self, "snap_after_cuts", check_int(o, "snap_after_cuts", self.snap_after_cuts, 0,
+                                                100))
         _set(self, "dd_max", check_real(o, "dd_max", self.dd_max, 0.0, 1.0, lo_open=True))
         _set(self, "dd_target", check_real(o, "dd_target", self.dd_target, 0.0, self.dd_max,
                                            lo_open=True))

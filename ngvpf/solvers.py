@@ -247,7 +247,7 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
 # ---------------------------------------------------------------------------------------------
 #: the work counts of a coupled solve (fields of :class:`CoupledInfo`, history columns
 #: ``coupled_<name>``)
-COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords")
+COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords", "negative_curvature")
 
 
 @dataclass
@@ -256,8 +256,9 @@ class CoupledInfo:
     and active-set size, and where the work went: ``factorisations`` (one per inner
     active-set iteration of the step's quadratic model, :meth:`ProjectedNewton._qp_step`),
     ``halvings`` (step-length halvings of the line search, each an energy evaluation),
-    ``short_steps`` (iterations that took a step shorter than 1) and ``chords`` (chord steps,
-    :meth:`ProjectedNewton._chord`)."""
+    ``short_steps`` (iterations that took a step shorter than 1), ``chords`` (chord steps,
+    :meth:`ProjectedNewton._chord`) and ``negative_curvature`` (iterations that left a point
+    of negative curvature, :attr:`ProjectedNewton.negative_curvature`)."""
 
     iterations: int
     decrement: float
@@ -266,6 +267,7 @@ class CoupledInfo:
     halvings: int = 0
     short_steps: int = 0
     chords: int = 0
+    negative_curvature: int = 0
 
 
 class ProjectedNewton:
@@ -276,9 +278,17 @@ class ProjectedNewton:
     that sit on a bound with the gradient pushing outwards (the active set), solves the Newton
     system on the others, and searches along the projected path ``P(x - alpha p)`` for a
     decrease of ``E`` with an admissible displacement.  Converged when the squared Newton
-    decrement is below ``tol * max(|E|, 1)`` and the active set has settled.  An indefinite
-    system (``p . r <= 0``) raises :class:`SolverError`; the caller falls back to the
-    staggered scheme.
+    decrement is below ``tol * max(|E|, 1)`` and the active set has settled.
+
+    An indefinite system (the Newton step ``p`` with ``p . K p = -r . p < 0``, beyond
+    round-off) raises :class:`SolverError`, and the caller cuts the step or falls back to the
+    staggered scheme, unless ``negative_curvature`` is set.  Then ``-p``, along which the
+    energy falls at first and second order (``-r . p < 0`` and ``p . K p < 0``), is searched
+    instead, always with the energy comparison; the iteration goes on from the lower point
+    and converges, if it does, to a minimiser, not to the saddle it left.  Such a solve ends
+    in a state of lower energy than the path it came from: an instability of the
+    displacement at (nearly) fixed damage, whose released energy no dissipation term of the
+    model accounts for (the time stepper books it, :class:`ngvpf.stepper.Stepper`).
 
     Near the solution an iteration is cheaper without a new Hessian: once a full step has cut
     the decrement by 1e-3 or more, up to ``chord_steps`` chord steps with the last
@@ -326,6 +336,9 @@ class ProjectedNewton:
         self.chord_steps = chord_steps
         self.chord_rate = 0.1
         self.chords = 0
+        # leave points of negative curvature along -p instead of raising (set per solve by
+        # the caller, see the class docstring)
+        self.negative_curvature = False
         # per-iteration record for diagnosis (None: off; a list: one dict per iteration with
         # the relative decrement, step length, active-set size and change, appended)
         self.trace = None
@@ -536,15 +549,22 @@ class ProjectedNewton:
             dec = -ngs.InnerProduct(sv, r)        # predicted first-order decrease
             if not math.isfinite(dec):
                 raise SolverError("non-finite coupled Newton step", f"iteration {it}")
-            if dec < -NOISE_FLOOR * max(abs(energy), 1.0):
+            flipped = dec < -NOISE_FLOOR * max(abs(energy), 1.0)
+            if flipped and not self.negative_curvature:
                 raise SolverError("indefinite coupled Hessian", f"iteration {it}, r.s = {-dec:.3e}")
-            if abs(dec) <= self.tol * max(abs(energy), 1.0) or dec < 0:
+            if flipped:
+                # s.K s = -r.s < 0: along -s the energy falls at first and second order
+                sv.FV().NumPy()[:] *= -1.0
+                dec = -dec
+                work["negative_curvature"] += 1
+            elif abs(dec) <= self.tol * max(abs(energy), 1.0) or dec < 0:
                 # (a negative decrement above the noise floor: round-off, see EnergyNewton)
                 return CoupledInfo(it, abs(dec), int((lo | up).sum()), **work)
             step = 1.0
             t0 = time.perf_counter()
             # in the quadratic regime the full step is taken without the energy comparison
-            quadratic = dec <= 1e-8 * max(abs(energy), 1.0)
+            # (never along a direction of negative curvature: no quadratic model holds there)
+            quadratic = dec <= 1e-8 * max(abs(energy), 1.0) and not flipped
             for _ in range(self.max_halvings):
                 trial.data = x + step * sv
                 self._project(trial, lower, upper)
@@ -577,8 +597,10 @@ class ProjectedNewton:
             if self.trace is not None:
                 self.trace.append({"iteration": it, "decrement": dec / max(abs(energy), 1.0),
                                    "step": step, "active": int((lo | up).sum()),
-                                   "active_changed": int((act_new != (lo | up)).sum())})
-            if same_active:
+                                   "active_changed": int((act_new != (lo | up)).sum()),
+                                   "negative_curvature": flipped})
+            if same_active and not flipped:
+                # (the factorisation of an indefinite Hessian gives no decrement estimate)
                 t0 = time.perf_counter()
                 Ks.data = inv * r
                 dec_est = ngs.InnerProduct(Ks, r)

@@ -100,7 +100,10 @@ class Stepper:
         self.ledger.start(e["E_stored"], e["E_frac"])
 
     # -- one step ----------------------------------------------------------------------------
-    def _attempt(self, phase: Phase, dt: float):
+    def _attempt(self, phase: Phase, dt: float, snap: bool = False):
+        """One try of a step of ``dt``; ``snap``: the coupled solve may leave points of
+        negative curvature, and the energy such a step releases is booked as ``D_snap``.
+        Returns ``(info, densities, reaction, external work of the step, D_snap)``."""
         m, p = self.model, self.problem
         p.restore()
         ubar_old = p.ubar_n
@@ -112,7 +115,8 @@ class Stepper:
         if phase.d_boundary is not None:
             p.set_d_boundary(phase.d_boundary(self.t + dt))
         info = m.staggered_step(dt, damage=phase.damage,
-                                dt_prev=self.dt_prev if self.phase_steps > 0 else None)
+                                dt_prev=self.dt_prev if self.phase_steps > 0 else None,
+                                negative_curvature=snap)
         if info.dd_step > self.solver.dd_max:
             raise SolverError("damage change too large",
                               f"max|d - d_n| = {info.dd_step:.3f} > dd_max = {self.solver.dd_max}")
@@ -125,13 +129,21 @@ class Stepper:
         # energy error of this step: too large means the step does not resolve the process
         de = dW - (e["E_stored"] - self.ledger.E) - (e["E_frac"] - self.ledger.Ef) \
             - e["D_v"] - e["D_d"]
+        # a step that left a point of negative curvature released energy that no dissipation
+        # term accounts for: what the balance misses, if positive, is that energy (never an
+        # energy gain: a negative residual is checked as in any step).  Not in a phase whose
+        # balance is not checked: energy enters there by prescribed damage, and the residual
+        # is not the snap's alone.
+        snapped = info.coupled_work.get("negative_curvature", 0) and phase.check_balance
+        d_snap = max(de, 0.0) if snapped else 0.0
+        de -= d_snap
         scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])
         if phase.check_balance and abs(de) > self.solver.balance_tol * scale and \
                 abs(de) > 1e-9 * max(abs(self.ledger.W_ext), abs(self.ledger.E), 1.0):
             raise SolverError("energy error of the step too large",
                               f"|residual| = {abs(de):.3e} > {self.solver.balance_tol} x "
                               f"{scale:.3e}")
-        return info, e, R, dW
+        return info, e, R, dW, d_snap
 
     def _step_size(self, phase: Phase) -> tuple[float, bool]:
         """Step size for the next attempt, and whether it was shortened to land on t_end."""
@@ -156,7 +168,11 @@ class Stepper:
         m.timers.reset()
         while True:
             try:
-                info, e, R, dW = self._attempt(phase, dt)
+                # after snap_after_cuts cuts, or with no cut left, a step may leave a point
+                # of negative curvature (Solver.snap)
+                last = cuts >= s.max_cuts or dt * s.dt_cut < s.dt_min
+                snap = s.snap and (cuts >= s.snap_after_cuts or last)
+                info, e, R, dW, d_snap = self._attempt(phase, dt, snap=snap)
                 break
             except SolverError as err:
                 cuts += 1
@@ -168,7 +184,7 @@ class Stepper:
                 dt *= s.dt_cut
         # accepted
         p = self.problem
-        self.ledger.book(e["E_stored"], e["E_frac"], e["D_v"], e["D_d"], dW)
+        self.ledger.book(e["E_stored"], e["E_frac"], e["D_v"], e["D_d"], dW, d_snap)
         self.R = R
         t_old = self.t
         self.t = t_old + dt

@@ -250,3 +250,52 @@ def test_failed_fallback_names_the_coupled_failure():
     assert err.value.reason == ("Newton did not converge "
                                 "(after coupled: coupled Newton did not converge)")
     assert "coupled: 1 iterations" in str(err.value)
+
+
+def _double_well_solver(negative_curvature):
+    """ProjectedNewton on ``E(u, d) = int (u^2 - 1)^2 + (d - 0.3)^2/2`` over the unit square
+    (P1 u and d, d in [0, 1]), started at u = 0.1, d = 0.3: there the u-block of the Hessian,
+    ``(12 u^2 - 4) M``, is negative definite, so the Newton step points to the maximum u = 0.
+    (d starts at its minimiser: a d-part of the step would add a positive decrement that could
+    hide the negative one of u.)"""
+    import ngsolve as ngs
+    from ngvpf.solvers import ProjectedNewton
+
+    mesh = ngs.Mesh(ngs.unit_square.GenerateMesh(maxh=0.5))
+    V = ngs.H1(mesh, order=1)
+    X = ngs.FESpace([V, V])
+    (u, d) = X.TrialFunction()
+    form = ngs.BilinearForm(X, symmetric=True)
+    form += ngs.Variation(((u * u - 1) ** 2 + 0.5 * (d - 0.3) ** 2) * ngs.dx)
+    x = ngs.GridFunction(X)
+    x.components[0].Set(0.1)
+    x.components[1].Set(0.3)
+    free = np.array(list(X.FreeDofs()), dtype=bool)
+    c = ProjectedNewton(form, x, free, V.ndof, V.ndof, tol=1e-20, maxit=30)
+    c.negative_curvature = negative_curvature
+    c.trace = []
+    n = V.ndof
+    return c, x, np.zeros(n), np.ones(n)
+
+
+def test_a_point_of_negative_curvature_is_left_only_when_allowed():
+    """At a point where the Newton step is a direction of negative curvature (``r . s > 0``)
+    the coupled solve fails by default (the stepper then cuts the step); with
+    ``negative_curvature`` it steps along ``-s``, downhill, and converges to the minimiser
+    u = 1, d = 0.3 instead of the saddle (or maximum) u = 0 that Newton heads for; the
+    iterations that left negative curvature are counted."""
+    from ngvpf.solvers import SolverError
+
+    c, x, lower, upper = _double_well_solver(False)
+    with pytest.raises(SolverError, match="indefinite coupled Hessian"):
+        c.solve(lower, upper)
+    c, x, lower, upper = _double_well_solver(True)
+    e0 = c.form.Energy(x.vec)
+    info = c.solve(lower, upper)
+    u, d = (g.vec.FV().NumPy() for g in x.components)
+    assert np.max(np.abs(u - 1.0)) < 1e-8 and np.max(np.abs(d - 0.3)) < 1e-8
+    assert c.form.Energy(x.vec) < 1e-12 < e0
+    # u = 0.1 -> ... -> 1: the first iterations are at 12 u^2 < 4 (negative curvature)
+    assert info.negative_curvature >= 1
+    assert info.negative_curvature == sum(t["negative_curvature"] for t in c.trace)
+    assert c.trace[0]["negative_curvature"] and not c.trace[-1]["negative_curvature"]

@@ -316,6 +316,19 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
     assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,
                                                              rel=1e-12)
+    # the tables are P1: a P2 run on netgen's band is not given P1's offset, but its own
+    # (stop 22, a in [31, 45]; from the estimated limits: elastic -7.8 % at band h 0.25 and
+    # -7.6 % at 0.177, viscous -4.9 % and -4.4 %)
+    for tau, h, v2, off2 in ((0.0, 0.25, 5.0762, -0.078), (0.1, 0.25, 2.4309, -0.049),
+                             (0.0, 0.177, 5.0868, -0.076), (0.1, 0.177, 2.4416, -0.044)):
+        n2 = cutting_numerics(cutting_config(tau=tau, order=2, band_h=h))
+        b2 = n2["viscous_band" if tau else "band"]
+        assert b2["speed_measured"] is None and b2["speed_measured_cell_window"] == v2
+        assert b2["offset_from_estimated_limit"] == pytest.approx(off2, abs=1e-3)
+        assert "with P2 displacements gives" in b2["note"]
+    b3 = cutting_numerics(cutting_config(order=3))["band"]
+    assert b3["speed_measured"] is None and b3["speed_measured_cell_window"] is None
+    assert "with P3 displacements has not been measured" in b3["note"]
     # the viscous case (stops 17 and 18): squares 0.177, 0.125, 0.088 and rectangles
     # 0.125 x 0.0625 and 0.0625 x 0.125 over [31, 45]; the same signs as in the elastic case,
     # about a tenth of the size
@@ -386,11 +399,11 @@ def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
     attempt = Stepper._attempt
     failed = []
 
-    def failing_once(self, phase, dt):
+    def failing_once(self, phase, dt, **kw):
         if phase.name == "propagation" and not failed:
             failed.append(dt)
             raise SolverError("forced failure", "test")
-        return attempt(self, phase, dt)
+        return attempt(self, phase, dt, **kw)
 
     monkeypatch.setattr(Stepper, "_attempt", failing_once)
     cfg = cutting_config(tau=0.0, quick=True, dt=0.04, time_scheme="euler")
@@ -402,6 +415,52 @@ def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
     assert rows[1]["dt"] == pytest.approx(0.02)
     assert [r["dt"] for r in rows[2:]] == [pytest.approx(0.04)] * (len(rows) - 2)
     assert len(rows) >= 5
+
+
+def test_a_step_may_snap_only_after_it_was_cut(monkeypatch):
+    """A step whose coupled Hessian is indefinite is cut ``snap_after_cuts`` times (default 2)
+    before its solve may leave the point of negative curvature; the energy such a step
+    releases, the positive part of its balance residual, is booked as ``D_snap`` and not as an
+    error.  The first propagation step is made to fail on negative curvature unless allowed,
+    and its allowed solve is reported as having left negative curvature once."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from cutting import cutting_config
+    from ngvpf.model import PhaseFieldModel
+    from ngvpf.runner import run
+    from ngvpf.solvers import SolverError
+    step = PhaseFieldModel.staggered_step
+    allowed = []
+
+    def indefinite_first(self, dt, damage=True, dt_prev=None, negative_curvature=False):
+        if damage and dt_prev is None and len(allowed) < 3:     # the first propagation step
+            allowed.append(negative_curvature)
+            if not negative_curvature:
+                raise SolverError("indefinite coupled Hessian", "test")
+            info = step(self, dt, damage, dt_prev, negative_curvature)
+            info.coupled_work["negative_curvature"] = 1
+            return info
+        return step(self, dt, damage, dt_prev, negative_curvature)
+
+    monkeypatch.setattr(PhaseFieldModel, "staggered_step", indefinite_first)
+    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cfg.replace(loading=cfg.loading.replace(a_stop=5.2))
+    assert cfg.solver.snap_after_cuts == 2
+    res = run(cfg, None, threads=1)
+    hist = res.history
+    k = next(i for i, r in enumerate(hist) if r["phase"] == "propagation")
+    first, before = hist[k], hist[k - 1]
+    assert allowed == [False, False, True]
+    assert first["cuts"] == 2 and first["coupled_negative_curvature"] == 1
+    assert all(r["coupled_negative_curvature"] == 0 for r in hist[k + 1:])
+    # the ledger restarts with the propagation phase (from the state of the row before): the
+    # step's residual goes to D_snap if positive, to the balance if not
+    residual = first["W_ext"] - (first["E_stored"] - before["E_stored"]) - first["W_frac"] \
+        - first["D_v"] - first["D_d"]
+    assert first["D_snap"] == pytest.approx(max(residual, 0.0), abs=1e-12)
+    assert first["balance"] == pytest.approx(min(residual, 0.0), abs=1e-12)
+    assert all(r["D_snap"] == first["D_snap"] for r in hist[k + 1:])
+    assert res.summary["snap_energy"] == first["D_snap"] and res.summary["snap_steps"] == 1
 
 
 @pytest.mark.slow

@@ -168,6 +168,15 @@ CELL_SPEEDS = {
 }
 #: the window of :data:`CELL_SPEEDS`
 CELL_WINDOW = (31.0, 45.0)
+#: Every table above is P1 (displacement and phase field).  Mean speed over a in [31, 45]
+#: (:data:`CELL_WINDOW`) with higher-order displacements (d stays P1), the paper's specimen,
+#: default numerics otherwise: tau -> {(band_mesh, band_diagonal or None, band_h, order_u):
+#: speed}; the runs are in ``tests/data/reference_runs/``.  (P2 on the structured band and P3
+#: on the free band h 0.25 end early, stop 22 in ``bench/PERFORMANCE.md``.)
+ORDER_SPEEDS = {
+    0.0: {("free", None, 0.25, 2): 5.0762, ("free", None, 0.177, 2): 5.0868},
+    0.1: {("free", None, 0.25, 2): 2.4309, ("free", None, 0.177, 2): 2.4416},
+}
 #: cells that enter the fit of :func:`cell_limit`: at most this size in both directions (0.7
 #: l_f) and at most this aspect ratio.  Longer cells leave the plane through the others: the
 #: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.86
@@ -271,9 +280,10 @@ def band_reference(tau: float) -> dict:
             "extrapolation": ext, "cell_fit": cell_limit(tau)}
 
 
-def _band_against_reference(geometry, tau: float) -> dict:
+def _band_against_reference(geometry, tau: float, order_u: int = 1) -> dict:
     """The speed measured on this band in the case ``tau`` of :data:`BAND_SPEEDS` (the paper's
-    specimen only), its offset from :func:`band_reference` and a note."""
+    specimen only; with ``order_u`` > 1 :data:`ORDER_SPEEDS`), its offset from
+    :func:`band_reference` and a note."""
     g = geometry
     diag = g.band_diagonal if g.band_mesh == "structured" else None
     # :data:`BAND_SPEEDS` holds square cells only
@@ -281,14 +291,21 @@ def _band_against_reference(geometry, tau: float) -> dict:
     band_fields = ("band_h", "band_mesh", "band_diagonal", "band_h_across")
     ref_geom = MembraneGeometry()
     paper = all(getattr(g, k) == getattr(ref_geom, k) for k in g.to_dict() if k not in band_fields)
-    v = BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h)) if paper and across is None else None
+    p1 = order_u == 1             # the band tables are P1; higher orders over the cell window
+    v = (BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h))
+         if paper and across is None and p1 else None)
     # squares and rectangles over the window of the cell fit
-    cell_v = (CELL_SPEEDS.get(tau, {}).get((g.band_h, across))
-              if paper and g.band_mesh == "structured" and diag == "alternating" else None)
+    if not p1:
+        cell_v = (ORDER_SPEEDS.get(tau, {}).get((g.band_mesh, diag, g.band_h, order_u))
+                  if paper and across is None else None)
+    else:
+        cell_v = (CELL_SPEEDS.get(tau, {}).get((g.band_h, across))
+                  if paper and g.band_mesh == "structured" and diag == "alternating" else None)
     ref = band_reference(tau)
     off = None if v is None or v == 0.0 else v / ref["speed"] - 1.0
     what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"\
-        + (f" ({across:g} across)" if across is not None else "")
+        + (f" ({across:g} across)" if across is not None else "") \
+        + (f" with P{order_u} displacements" if not p1 else "")
     base = (f"{ref['case']}: mean speed over a in [31, 65] on the finest band measured "
             f"(structured, alternating diagonals, h {ref['band_h']:g}) {ref['speed']:.3f}, "
             + ("a lower estimate of the mesh limit (it has risen at every refinement)"
@@ -332,15 +349,15 @@ def _band_against_reference(geometry, tau: float) -> dict:
             "note": note}
 
 
-def band_numerics(geometry) -> dict:
-    """How far the band of a cutting run is from the mesh limit, measured in the elastic case
-    (:data:`BAND_SPEEDS`, :func:`band_reference`); always ``mesh_converged: False``: no band
-    here is."""
+def band_numerics(geometry, order_u: int = 1) -> dict:
+    """How far the band of a cutting run (with displacements of degree ``order_u``) is from
+    the mesh limit, measured in the elastic case (:data:`BAND_SPEEDS`, :data:`ORDER_SPEEDS`,
+    :func:`band_reference`); always ``mesh_converged: False``: no band here is."""
     g = geometry
     return {"band_h": g.band_h, "band_mesh": g.band_mesh,
             "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else None,
             "band_h_across": g.band_h_across, "mesh_converged": False,
-            **_band_against_reference(g, 0.0)}
+            **_band_against_reference(g, 0.0, order_u)}
 
 
 def cutting_numerics(config) -> dict:
@@ -358,12 +375,14 @@ def cutting_numerics(config) -> dict:
     elif s.dd_target > CONVERGED_CUTTING["dd_target"]:
         differs.append(f"dd_target = {s.dd_target:g} > {CONVERGED_CUTTING['dd_target']:g}")
     out = {"step_converged": not differs, "differs_in": differs,
-           "reference": dict(CONVERGED_CUTTING), "band": band_numerics(g)}
+           "reference": dict(CONVERGED_CUTTING),
+           "band": band_numerics(g, config.discretisation.order_u)}
     tau = config.material.tau
     if tau > 0.0 and not math.isinf(tau):
         # the viscous tip zone (about v tau long) needs its own resolution: the band measured
         # in the viscous case of Section 5.3
-        out["viscous_band"] = {"band_h": g.band_h, **_band_against_reference(g, 0.1)}
+        out["viscous_band"] = {"band_h": g.band_h,
+                               **_band_against_reference(g, 0.1, config.discretisation.order_u)}
     if differs:
         key = (g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
@@ -469,6 +488,9 @@ class CuttingCase:
         out["energy_released"] = released
         out["energy_balance_residual"] = led.residual
         out["energy_balance_error"] = abs(led.residual) / released if released > 0 else math.nan
+        # released by instabilities (Solver.snap), in how many steps
+        out["snap_energy"] = led.D_snap
+        out["snap_steps"] = sum(1 for r in rows if r.get("coupled_negative_curvature", 0))
         if out["arrested"]:
             out.update(steady_speed=0.0, tearing_energy=None, tearing_energy_viscous=None,
                        tearing_energy_fracture=None, phases=None)
