@@ -48,7 +48,7 @@ def test_table_speeds_are_the_stored_runs(run):
         return
     # the tables give 4 decimals
     if across is None and summary["a_final"] >= 65.0:
-        key = (g.band_mesh, g.band_diagonal if g.band_mesh == "structured" else None, g.band_h)
+        key = (g.band_mesh, diag, g.band_h)
         assert BAND_SPEEDS[cfg.material.tau][key] == pytest.approx(
             speed_over(t, a, 31.0, 65.0), abs=5e-5)
         checked += 1
