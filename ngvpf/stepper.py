@@ -167,20 +167,21 @@ class Stepper:
         wall0 = time.perf_counter()
         m.timers.reset()
         while True:
+            # the last attempt: no cut of dt left after it (max_cuts, dt_min)
+            last = cuts >= s.max_cuts or dt * s.dt_cut < s.dt_min
             try:
-                # after snap_after_cuts cuts, or with no cut left, a step may leave a point
+                # after snap_after_cuts cuts, or in the last attempt, a step may leave a point
                 # of negative curvature (Solver.snap)
-                last = cuts >= s.max_cuts or dt * s.dt_cut < s.dt_min
                 snap = s.snap and (cuts >= s.snap_after_cuts or last)
                 info, e, R, dW, d_snap = self._attempt(phase, dt, snap=snap)
                 break
             except SolverError as err:
-                cuts += 1
                 reason = err.reason
-                if cuts > s.max_cuts or dt * s.dt_cut < s.dt_min:
+                if last:
                     self.problem.restore()
                     m.set_viscous_mode(phase.viscous, dt)
-                    raise StepFailure(str(err), self.t, dt, cuts - 1) from err
+                    raise StepFailure(str(err), self.t, dt, cuts) from err
+                cuts += 1
                 dt *= s.dt_cut
         # accepted
         p = self.problem
