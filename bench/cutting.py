@@ -50,7 +50,8 @@ from ngvpf.study import finished_run  # noqa: E402
 #: the paper's Appendix: tol_u = tol_d = 1e-3 on the rates |u^j - u^(j-1)|/dt and
 #: |d^j - d^(j-1)|/dt, i.e. 1e-3 dt on the changes; the step dt = 0.04 of MODEL.md section 8
 PAPER_DT = 0.04
-PAPER_FAITHFUL = {"band_h": 0.1, "dt": PAPER_DT, "scheme": "staggered", "time_scheme": "euler",
+PAPER_FAITHFUL = {"band_h": 0.1, "band_mesh": "free", "dt": PAPER_DT, "scheme": "staggered",
+                  "time_scheme": "euler",
                   "viscous_scheme": "rk5", "stagger_tol": 1e-3 * PAPER_DT,
                   "cv_tol": 1e-3 * PAPER_DT,
                   # not the paper's: back to dt after a cut; no per-step energy check
@@ -58,22 +59,25 @@ PAPER_FAITHFUL = {"band_h": 0.1, "dt": PAPER_DT, "scheme": "staggered", "time_sc
 
 #: name -> (description, changes of cutting_config)
 CONFIGS = {
-    "default": ("default: P1, band h 0.25, coupled, BDF2, adaptive dt", {}),
+    "default": ("default: P1, structured band of rectangles 0.25 along x 0.154 across, "
+                "coupled, BDF2, adaptive dt", {}),
+    "free": ("netgen's band h 0.25 (the default until stop 23): P1, coupled, BDF2, adaptive dt",
+             {"band_mesh": "free"}),
     "following": ("default with the factorisation pattern following the active set "
                   "(pattern_rings 0: a new symbolic analysis at every change)",
                   {"pattern_rings": 0}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
                     "(Solver.predictor_d_max 0)", {"predictor_d_max": 0.0}),
-    "p2": ("default with P2 displacements (d stays P1): band h 0.25, coupled, BDF2, adaptive "
-           "dt", {"order": 2}),
-    "fine": ("fine band: P1, band h 0.177 (the band size / sqrt 2), coupled, BDF2, adaptive dt",
-             {"band_h": 0.177}),
+    "p2": ("P2 displacements (d stays P1) on netgen's band h 0.25, coupled, BDF2, adaptive "
+           "dt", {"order": 2, "band_mesh": "free"}),
+    "fine": ("netgen's band h 0.177 (the band size / sqrt 2): P1, coupled, BDF2, adaptive dt",
+             {"band_h": 0.177, "band_mesh": "free"}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "
                    "coupled, BDF2, adaptive dt", {"band_mesh": "structured"}),
     "structured_fine": ("structured band h 0.177: P1, alternating diagonals, coupled, BDF2, "
                         "adaptive dt", {"band_mesh": "structured", "band_h": 0.177}),
-    "paper_res": ("paper's resolution: P1, band h 0.1, coupled, BDF2, adaptive dt",
-                  {"band_h": 0.1}),
+    "paper_res": ("paper's resolution: P1, netgen's band h 0.1, coupled, BDF2, adaptive dt",
+                  {"band_h": 0.1, "band_mesh": "free"}),
     "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
               "tolerances 1e-3 on the rates, Cv by Lawson's RK5, backward Euler, fixed dt 0.04",
               PAPER_FAITHFUL),

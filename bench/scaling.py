@@ -70,7 +70,9 @@ def median_time(fn, repeat):
 def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
-        cfg = cutting_config(tau=0.1, band_h=band_h)
+        # netgen's bands: the sequence measured at stops 13-21 (the structured default band
+        # has rectangles of one size only)
+        cfg = cutting_config(tau=0.1, band_h=band_h, band_mesh="free")
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     m = p.model
     p.set_load(cfg.geometry.half_width * (lambda_pre - 1.0))
@@ -121,10 +123,11 @@ WORK_COLUMNS = ("cuts",) + tuple(f"coupled_{k}" for k in COUPLED_WORK)
 
 
 def step_config(band_h, tau, window=STEP_WINDOW, quick=False):
-    """The default cutting run at band ``band_h``, ended when the tip reaches ``window[1]``."""
+    """The default cutting run on netgen's band ``band_h``, ended when the tip reaches
+    ``window[1]``."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
-        cfg = cutting_config(tau=tau, band_h=band_h, quick=quick)
+        cfg = cutting_config(tau=tau, band_h=band_h, band_mesh="free", quick=quick)
     return cfg.replace(loading=cfg.loading.replace(a_stop=window[1]))
 
 

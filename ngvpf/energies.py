@@ -95,8 +95,10 @@ def psi_neq_incremental(C: Sym3, Cv_n: Sym3, beta, h):
     i2 = C.inv().inner(Cv_n) - 3.0
     num = i1 + h * i2
     x = h * num / (1.0 + h) ** 3
-    s = (1.0 + x) ** (2.0 / 3.0) + (1.0 + x) ** (1.0 / 3.0) + 1.0
-    return 1.5 * beta * num / ((1.0 + h) ** 2 * s)
+    # one cube root, squared for the (2/3) power: the Hessian of a power costs as much as the
+    # rest of the expression (40 % of the assembly of the viscous u-Hessian with two powers)
+    y = (1.0 + x) ** (1.0 / 3.0)
+    return 1.5 * beta * num / ((1.0 + h) ** 2 * (y * y + y + 1.0))
 
 
 def degradation(d, residual=0.0):

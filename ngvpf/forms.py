@@ -15,7 +15,9 @@ quadratic part by the same ``Variation`` linearisation but only when its paramet
 adds it to the Hessian of the nonlinear part.  Energy, gradient and Hessian are those of the
 sum, to round-off.  The nonlinear part does not depend on ``grad d``; measured on the default
 cutting mesh, one assembly of the coupled Hessian takes 0.36 s instead of 0.66 s (viscous,
-``bench/scaling.py``) and 0.07 s + 0.1 s once per step instead of 0.16 s (elastic).
+``bench/scaling.py``) and 0.07 s + 0.1 s once per step instead of 0.16 s (elastic).  With
+``affine_in`` the once-per-step assembly becomes a vector update: the damage viscosity's
+Hessian is ``1/dt`` times a fixed matrix.
 """
 from __future__ import annotations
 
@@ -39,6 +41,14 @@ class SplitEnergyForm:
         Returns the values the Hessian of ``quadratic`` depends on (e.g. the step length in the
         damage viscosity); it is re-assembled when they change.
 
+    affine_in : Parameter, optional
+        A parameter ``p`` in which the quadratic part's Hessian is affine in ``1/p``,
+        ``K_q(p) = K_0 + K_1 / p`` (the damage viscosity ``3 chi/(4 dt) (d - d*)^2`` beside the
+        fracture energy, ``p = dt/alpha``).  Then ``K_0`` and ``K_1`` are assembled once, by
+        the same ``Variation`` at ``p = 1e300`` and ``p = 1``, and a new step length costs a
+        vector update instead of an assembly (40 ms of a 290 ms elastic cutting step).  The
+        first combination is checked against a direct assembly at the current ``p``, so an
+        energy that is not affine in ``1/p`` raises instead of being linearised wrongly.
     data_key : callable, optional
         Returns everything else the quadratic part depends on, the values of ``hessian_key``
         included (e.g. the step length and the vector of the damage target ``d*``; numpy
@@ -54,7 +64,8 @@ class SplitEnergyForm:
     assembly: the same object from call to call, so a direct solver can reuse its analysis.
     """
 
-    def __init__(self, space, nonlinear, quadratic, dx, hessian_key, data_key=None):
+    def __init__(self, space, nonlinear, quadratic, dx, hessian_key, data_key=None,
+                 affine_in=None):
         self.nonlinear = ngs.BilinearForm(space, symmetric=True)
         self.nonlinear += ngs.Variation(nonlinear * dx)
         self.quadratic = ngs.BilinearForm(space, symmetric=True)
@@ -64,6 +75,8 @@ class SplitEnergyForm:
         self._pattern_checked = False
         self._r = None
         self._data_key = data_key
+        self._affine = affine_in
+        self._k0 = self._k1 = None        # K_q = K_0 + K_1/p (affine_in)
         self._expanded_key = None         # data key of the expansion point x0
         self._x0 = self._r0 = self._s = None
         self._e0 = 0.0
@@ -106,9 +119,44 @@ class SplitEnergyForm:
         """Assemble the quadratic part's Hessian if its key changed (at any point: it is the
         same everywhere)."""
         key = self._key()
-        if key != self._assembled_key:
+        if key == self._assembled_key:
+            return
+        self._assembled_key = key
+        if self._affine is None:
             self.quadratic.AssembleLinearization(x)
-            self._assembled_key = key
+            return
+        p = self._affine
+        if self._k0 is None:
+            self._affine_parts(x, p)
+        k = self.quadratic.mat.AsVector()
+        k.data = self._k0 + (1.0 / p.Get()) * self._k1
+
+    def _affine_parts(self, x, p):
+        """``K_0`` (at ``p = 1e300``: ``1/p`` below every double's resolution of ``K_0``) and
+        ``K_1 = K_q(1) - K_0``; checked against the direct assembly at the current ``p``."""
+        value = p.Get()
+        try:
+            parts = []
+            for v in (1e300, 1.0):
+                p.Set(v)
+                self.quadratic.AssembleLinearization(x)
+                parts.append(self.quadratic.mat.AsVector().CreateVector())
+                parts[-1].data = self.quadratic.mat.AsVector()
+        finally:
+            p.Set(value)
+        self.quadratic.AssembleLinearization(x)
+        direct = self.quadratic.mat.AsVector()
+        k0, k1 = parts
+        k1.data -= k0
+        combined = direct.CreateVector()
+        combined.data = k0 + (1.0 / value) * k1
+        combined.data -= direct
+        scale = max(abs(value) ** -1.0 * ngs.Norm(k1), ngs.Norm(k0), 1e-300)
+        if ngs.Norm(combined) > 1e-10 * scale:
+            raise ValueError(f"SplitEnergyForm: the quadratic part's Hessian is not affine in "
+                             f"1/p (affine_in): K_0 + K_1/p differs from the assembly at p = "
+                             f"{value:g} by {ngs.Norm(combined) / scale:.1e} (relative)")
+        self._k0, self._k1 = k0, k1
 
     def _step_from_x0(self, x):
         """``s = x - x0``, with a new expansion point ``x0 = x`` (its energy, gradient and the

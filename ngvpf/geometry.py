@@ -55,7 +55,11 @@ def geometry_spec(spec: str | os.PathLike, **changes) -> BarGeometry | MembraneG
         specimen; ``"bar"``, the bar of Fig. 5; see :func:`spec_names`) or the path of a
         TOML file of the same form: ``kind = "bar" | "membrane"`` and a ``[geometry]`` table.
     **changes
-        Fields that replace the file's (e.g. ``band_h=0.1``); validated like the file's.
+        Fields that replace the file's (e.g. ``band_h=0.1``); validated like the file's.  A
+        membrane's ``band_h_across`` belongs to its ``band_h`` and ``band_mesh``: changing
+        either of them without giving ``band_h_across`` makes the cells square (``None``), so
+        that ``band_h=0.125`` refines the band in both directions and ``band_mesh="free"``
+        is netgen's band.
 
     Returns
     -------
@@ -86,6 +90,9 @@ def geometry_spec(spec: str | os.PathLike, **changes) -> BarGeometry | MembraneG
     fields = data.get("geometry", {})
     if not isinstance(fields, dict):
         raise ParameterError(f"geometry spec {path}: [geometry] must be a table")
+    if kind == "membrane" and "band_h_across" not in changes and {"band_h", "band_mesh"} & set(
+            changes):
+        fields = {k: v for k, v in fields.items() if k != "band_h_across"}
     try:
         return SPEC_KINDS[kind].from_dict({**fields, **changes})
     except ParameterError as e:

@@ -132,6 +132,7 @@ class PhaseFieldModel:
             self._build_coupled()
         self._detF = ngs.GridFunction(self.cv.scalar_space)
         self._ut = ngs.GridFunction(self.V)
+        self._p1_edges = self._p1_jacobian_data()
         self._rd = self.d.vec.CreateVector()
         self.d_prev = self.d_prev_gf.vec             # d_(n-1): predictor, BDF2
         self.u_start = self.u.vec.CreateVector()
@@ -216,6 +217,7 @@ class PhaseFieldModel:
                                                                  p_v)))
         self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
         self.weights = self.cv.weights()
+        self._ledger_order = self._integrate_order()
         psi = energies.psi_eq(C)
         if beta > 0:
             psi = psi + self.neq_on * energies.psi_neq(C, self.cv.tensor(), beta)
@@ -278,7 +280,7 @@ class PhaseFieldModel:
                                                           self.dt_eff))
             return SplitEnergyForm(self.X, self._compile(stored), self._compile(damage),
                                    self.dx, hessian_key=self.dt_eff.Get,
-                                   data_key=self._damage_data)
+                                   data_key=self._damage_data, affine_in=self.dt_eff)
         return self._cached(("coupled", neq), build)
 
     def _damage_data(self):
@@ -324,11 +326,38 @@ class PhaseFieldModel:
 
     def admissible(self, vec) -> bool:
         """No inverted element: the Jacobian is positive at every quadrature point."""
-        self._ut.vec.data = vec
-        F = self.kin.deformation(self._ut)
-        self._detF.Interpolate(self.kin.jacobian(F))
-        vals = self._detF.vec.FV().NumPy()
-        return bool(np.all(np.isfinite(vals)) and np.min(vals) > 0.0)
+        return bool(np.all(np.isfinite(j := self.jacobians(vec))) and np.min(j) > 0.0)
+
+    def jacobians(self, vec) -> np.ndarray:
+        """``det F`` of the displacement vector ``vec``: at the quadrature points, or for P1
+        membranes (``det F`` constant in a triangle) one value per element, from the
+        deformed and reference edge vectors ``det[x1 - x0, x2 - x0] / det[X1 - X0, X2 - X0]``
+        in numpy (a line search calls this at every trial point; 1 ms here against 5 ms
+        for the interpolation at the points, tested equal)."""
+        if self._p1_edges is None:
+            self._ut.vec.data = vec
+            self._detF.Interpolate(self.kin.jacobian(self.kin.deformation(self._ut)))
+            return self._detF.vec.FV().NumPy().copy()
+        tri, X, det_ref = self._p1_edges
+        u = vec.FV().NumPy()
+        x = X + np.stack([u[: len(X)], u[len(X): 2 * len(X)]], axis=1)
+        e1, e2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
+        return (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / det_ref
+
+    def _p1_jacobian_data(self):
+        """Triangles, vertex coordinates and reference determinants of a P1 membrane (its
+        dofs: ``u_x`` of vertex ``i`` at ``i``, ``u_y`` at ``nv + i``, checked), else
+        ``None``."""
+        mesh = self.mesh
+        if self.kin.dim != 2 or self.disc.order_u != 1 or self.V.ndof != 2 * mesh.nv:
+            return None
+        if any(self.V.GetDofNrs(ngs.NodeId(ngs.VERTEX, i)) != (i, mesh.nv + i)
+               for i in range(mesh.nv)):
+            return None
+        tri = np.array([[v.nr for v in el.vertices] for el in mesh.Elements(ngs.VOL)])
+        X = np.array([mesh[ngs.NodeId(ngs.VERTEX, i)].point for i in range(mesh.nv)])
+        e1, e2 = X[tri[:, 1]] - X[tri[:, 0]], X[tri[:, 2]] - X[tri[:, 0]]
+        return tri, X, e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
 
     # -- viscous mode ------------------------------------------------------------------------
     def set_viscous_mode(self, mode: str, dt: float | None = None):
@@ -396,7 +425,7 @@ class PhaseFieldModel:
             info = self.newton.solve()
             its += info.iterations
             self.update_viscous()
-            self.cv.gf_base.vec.data = self.cv.gf.vec
+            self.cv.set_base(self.cv.gf)
             change = float(np.max(np.abs(self.u.vec.FV().NumPy() - u_old.FV().NumPy()),
                                   initial=0.0))
             if change < self.solver.cv_tol:
@@ -582,6 +611,23 @@ class PhaseFieldModel:
     def integrate(self, cf) -> float:
         return float(ngs.Integrate(cf * self.dx, self.mesh))
 
+    def _integrate_order(self) -> int | None:
+        """The order for which ``ngs.Integrate(cf, mesh, order)`` uses exactly the points of
+        the viscous strain's rule (so that it reads the quadrature-point fields right), or
+        ``None``.  Checked on a field of random point values: its integral must be
+        ``weights . values``.  Integrating the ledger densities so takes a quarter of the time
+        of interpolating them at the points and summing (7 against 27 ms on 23000 triangles)."""
+        order = 2 * self.disc.irs_order
+        probe = ngs.GridFunction(self.cv.scalar_space)
+        vals = probe.vec.FV().NumPy()
+        vals[:] = np.random.default_rng(0).uniform(0.5, 1.5, len(vals))
+        exact = float(self.weights @ vals)
+        try:
+            got = float(ngs.Integrate(probe, self.mesh, order=order))
+        except Exception:           # noqa: BLE001 (an NgException: use the interpolation)
+            return None
+        return order if abs(got - exact) <= 1e-12 * float(np.abs(self.weights) @ vals) else None
+
     def ledger_densities(self, dt: float) -> dict:
         """Energies of the current state and the dissipation of the step ``dt`` just solved
         (before :meth:`accept`).
@@ -592,8 +638,12 @@ class PhaseFieldModel:
         (energy released by the viscous flow at the end strain, >= 0) and ``D_d = dt P_d``
         (``= 3 chi/(2 dt) int (d - d_n)^2``); BDF2 the trapezoidal rule of the rates.
         """
-        self._ledger_gf.Interpolate(self._ledger_cf)
-        vals = self._ledger_gf.vec.FV().NumPy().reshape(6, -1) @ self.weights
+        if self._ledger_order is not None:
+            vals = np.asarray(ngs.Integrate(self._ledger_cf, self.mesh,
+                                            order=self._ledger_order), dtype=float)
+        else:
+            self._ledger_gf.Interpolate(self._ledger_cf)
+            vals = self._ledger_gf.vec.FV().NumPy().reshape(6, -1) @ self.weights
         e_eq, e_neq, e_f, d_v, p_d, p_v = (float(x) for x in vals)
         self._rates_new = (p_v, p_d)
         if self._bdf2:

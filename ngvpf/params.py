@@ -580,7 +580,10 @@ class MembraneGeometry(_Params):
     band_h_across : float or None
         Column width of a structured band (the element size across the crack line), like
         ``band_h`` at most ``l_f/2`` (a warning above ``l_f/4``); ``None`` means ``band_h``
-        (squares).  Otherwise the cells are rectangles ``band_h_across x band_h``.
+        (squares).  Otherwise the cells are rectangles ``band_h_across x band_h``.  The
+        paper's specimen as shipped (``geometries/pure_shear.toml``) uses 0.154 across
+        0.25 along, where the errors of the two sizes nearly cancel; these dataclass
+        defaults are netgen's band h 0.25.
     band_diagonal : {"alternating", "rising", "falling"}
         The diagonal that cuts the squares of a structured band: ``rising`` from the lower
         left corner to the upper right one (the crack runs upwards), ``falling`` the mirror

@@ -116,8 +116,11 @@ class ViscousStrain:
     ----------
     gf, gf_n, gf_prev : GridFunction
         ``Cv`` now, at the start of the step, one step earlier.
-    gf_base, h_q : GridFunction
-        The base tensor and the step ratio of the current step (read by the forms).
+    gf_base : GridFunction
+        The base tensor's stored components and the step ratio of the current step, in one
+        field (read by the forms; :meth:`tensor_base`, ``h_q``).
+    h_q : CoefficientFunction
+        The step ratio at the points (the last component of ``gf_base``).
     dx : DifferentialSymbol
         ``dx`` with the space's integration rules; use it in every form that reads ``Cv``.
     """
@@ -139,8 +142,13 @@ class ViscousStrain:
         self.gf = ngs.GridFunction(self.space, name="Cv")
         self.gf_n = ngs.GridFunction(self.space, name="Cv_n")
         self.gf_prev = ngs.GridFunction(self.space, name="Cv_prev")
-        self.gf_base = ngs.GridFunction(self.space, name="Cv_base")
-        self.h_q = ngs.GridFunction(self.scalar_space, name="h")
+        # the base tensor and the step ratio in one field: a form reads every field it
+        # depends on once per pair of trial-function components in its Hessian, and one
+        # field read of four components costs as much as one of three (a separate h field
+        # took 16 % of the viscous Hessian's assembly)
+        n = kinematics.cv_components
+        self.gf_base = ngs.GridFunction(ngs.VectorValued(base, n + 1), name="Cv_base_h")
+        self.h_q = self.gf_base[n]
         self.bdf2_fallback = 0
         self.reset()
 
@@ -156,9 +164,10 @@ class ViscousStrain:
     def reset(self):
         """``Cv = I`` everywhere (the natural state)."""
         self.gf.Interpolate(self.kin.identity_components())
-        for g in (self.gf_n, self.gf_prev, self.gf_base):
+        for g in (self.gf_n, self.gf_prev):
             g.vec.data = self.gf.vec
-        self.h_q.vec[:] = 0.0
+        self.set_base(self.gf)
+        self._base_arrays()[1][:] = 0.0
 
     def _t(self, gf) -> Sym3:
         return self.kin.viscous_tensor(gf)
@@ -177,7 +186,18 @@ class ViscousStrain:
 
     def tensor_base(self) -> Sym3:
         """The base tensor ``B`` of the current step."""
-        return self._t(self.gf_base)
+        return self._t(self.gf_base if self.kin.cv_components > 1 else self.gf_base[0])
+
+    def _base_arrays(self):
+        """Views of the stored components of the base tensor (layout of :meth:`_arrays`) and
+        of the step ratio ``h`` in :attr:`gf_base`."""
+        n = self.kin.cv_components
+        a = self.gf_base.vec.FV().NumPy().reshape(n + 1, -1)
+        return (a[0] if n == 1 else a[:n]), a[n]
+
+    def set_base(self, gf):
+        """The base tensor := the viscous strain ``gf`` (the step ratio is kept)."""
+        self._base_arrays()[0][...] = self._arrays(gf)
 
     def accept(self):
         """The current value becomes the start value of the next step."""
@@ -199,8 +219,8 @@ class ViscousStrain:
         ``bdf2 = (alpha, c_n, c_prev)`` from :func:`bdf2_weights` selects BDF2; ``None``
         backward Euler.
         """
-        self.gf_base.vec.data = self.gf_n.vec
-        hq = self.h_q.vec.FV().NumPy()
+        base, hq = self._base_arrays()
+        base[...] = self._arrays(self.gf_n)
         hq[:] = h
         self.bdf2_fallback = 0
         if bdf2 is None or h == 0.0 or math.isinf(h):
@@ -209,7 +229,6 @@ class ViscousStrain:
         Bh, hh, ok = energies.bdf2_viscous_base(self._t(self._arrays(self.gf_n)),
                                                 self._t(self._arrays(self.gf_prev)),
                                                 h, alpha, cn, cp)
-        base = self._arrays(self.gf_base)
         comps = self.kin.stored_array(Bh)
         if self.kin.cv_components == 1:
             base[ok] = comps[ok]

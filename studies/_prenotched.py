@@ -25,7 +25,9 @@ def prenotched_config(lambdadot: float, tau: float, beta: float = 5.0, chi: floa
     stretch (at most 0.005 per step) and the damage rate (BDF2, dd_target 0.1, as in the cutting
     runs).  ``quick``: the reduced specimen of the cutting tests (half width 20, height 30,
     a0 = 5) with a coarser stretch step."""
-    geom = dict(band_h=band_h)
+    # netgen's band, on which PRENOTCHED_MESH_SEQUENCE was measured (the cutting runs' default
+    # rectangles were chosen for the crack speed; the peak stress was not measured on them)
+    geom = dict(band_h=band_h, band_mesh="free")
     load = dict(lambdadot=lambdadot, dlam_max=0.005)
     solver = dict(dt0=1e-3, dt_max=50.0, scheme="coupled", compile="real", time_scheme="bdf2",
                   dd_target=0.1, dd_max=0.2, newton_tol=1e-14)

@@ -50,7 +50,9 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, ord
     or with ``quick`` ``pure_shear_reduced``, a reduced specimen for tests and demos (half
     width 20, height 30, initial crack 5, band 1.5 wide, crack stopped at a = 20), not the
     paper's.  The band options (``band_h`` ...) replace the specimen's; ``None`` keeps them
-    (``pure_shear``: a free band h 0.25).
+    (``pure_shear``: rectangles 0.25 along x 0.154 across the crack line, alternating
+    diagonals); a ``band_h`` or ``band_mesh`` without ``band_h_across`` gives squares
+    (:func:`ngvpf.geometry.geometry_spec`).
     A band coarser than 0.25 is not a shortcut: at 0.5 the crack does not run at all at
     lambda_pre = 2 (the tip is too blunt to reach the damage threshold).
     """
@@ -101,17 +103,19 @@ def main(argv=None):
                    help="a spec of geometries/ or the path of a .toml spec file (default: "
                         "pure_shear, the paper's; quick: pure_shear_reduced)")
     p.add_argument("--band-h", type=float, default=None,
-                   help="element size in the band (default: the specimen's, pure_shear 0.25)")
+                   help="element size in the band, along the crack line (default: the "
+                        "specimen's, pure_shear 0.25)")
     p.add_argument("--band-mesh", choices=("free", "structured"), default=None,
-                   help="band meshed by netgen (free) or in squares cut by a diagonal "
-                        "(structured); default: the specimen's, pure_shear free")
+                   help="band meshed by netgen (free) or in cells cut by a diagonal "
+                        "(structured); default: the specimen's, pure_shear structured")
     p.add_argument("--band-diagonal", choices=("alternating", "rising", "falling"),
                    default=None,
                    help="the diagonal of a structured band's squares (default: the "
                         "specimen's, pure_shear alternating)")
     p.add_argument("--band-h-across", type=float, default=None,
                    help="column width of a structured band, across the crack line (default: "
-                        "the specimen's, pure_shear the band h, squares)")
+                        "the specimen's, pure_shear 0.154; squares if --band-h or "
+                        "--band-mesh is given)")
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
     p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,

@@ -4,7 +4,9 @@ discretisation (P1, band h = 0.1, fixed dt = 0.04, backward Euler, as in the pap
 
 Sequences (each a cutting run, shared with the other cutting studies through ``--cases``):
 
-* step: BDF2 with the damage change per step ``dd_target`` = 0.2, 0.1, 0.05 at band h = 0.25;
+* step: BDF2 with the damage change per step ``dd_target`` = 0.2, 0.1, 0.05 on the default
+  band (the specimen's: rectangles 0.25 x 0.154 for ``pure_shear``; until stop 23, and in
+  the README's table, netgen's band h 0.25);
 * mesh: band h = 0.5, 0.25, 0.125 at dd_target = 0.1 (netgen's unstructured band);
 * structured: band h = 0.25, 0.177, 0.125, 0.088 (ratio sqrt 2) in a structured band
   (``band_mesh="structured"``, alternating diagonals), run to a = 65; the mean speed over the
@@ -48,7 +50,7 @@ STRUCTURED_H = (0.25, 0.177, 0.125, 0.088)
 STRUCTURED_A_STOP = 65.0
 #: rectangles (band_h along, band_h_across across) and the crack length their runs stop at
 RECTANGLES = ((0.25, 0.0625), (0.125, 0.0625), (0.0625, 0.125), (0.177, 0.0625),
-              (0.125, 0.088), (0.088, 0.0625), (0.177, 0.1))
+              (0.125, 0.088), (0.088, 0.0625), (0.177, 0.1), (0.25, 0.15), (0.25, 0.154))
 CELLS_A_STOP = 45.0
 
 
@@ -67,8 +69,10 @@ def configs(quick=False):
         name = base if dd == 0.1 else f"{base}_dd{dd:g}"
         cases[name] = ("step", dd, cutting_config(tau=0.0, quick=quick) if dd == 0.1 else
                        cutting_config(tau=0.0, quick=quick, dd_target=dd, dd_max=min(1.0, 2 * dd)))
-    for h in (0.5, 0.125):
-        cases[f"{base}_h{h:g}"] = ("mesh", h, cutting_config(tau=0.0, band_h=h, quick=quick))
+    for h in (0.5, 0.125) if quick else (0.5, 0.25, 0.125):
+        # (quick: the reduced specimen's default band is netgen's h 0.25, the step sequence's)
+        cases[f"{base}_h{h:g}" + ("_free" if h == 0.25 else "")] = (
+            "mesh", h, cutting_config(tau=0.0, band_h=h, band_mesh="free", quick=quick))
     for h, diag in ([(h, "alternating") for h in STRUCTURED_H]
                     + [(0.25, "rising"), (0.125, "rising"), (0.25, "falling")]):
         cfg = cutting_config(tau=0.0, band_h=h, quick=quick, band_mesh="structured",
@@ -83,7 +87,7 @@ def configs(quick=False):
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=CELLS_A_STOP))
         cases[f"{base}_h{h:g}x{hx:g}_struct_a{CELLS_A_STOP:g}"] = ("cells", (h, hx), cfg)
     cases[f"{base}_paperlike"] = ("paper", 0.1, cutting_config(
-        tau=0.0, band_h=0.1, dt=0.04, quick=quick, time_scheme="euler"))
+        tau=0.0, band_h=0.1, band_mesh="free", dt=0.04, quick=quick, time_scheme="euler"))
     return cases
 
 

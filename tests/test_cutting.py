@@ -267,22 +267,25 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     from ngvpf.problems.membrane import band_reference, cutting_numerics
     assert cutting_numerics(cutting_config())["step_converged"]
     assert cutting_numerics(cutting_config(band_h=0.125))["step_converged"]
-    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
+    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4, band_mesh="free"))
     assert not n["step_converged"] and n["differs_in"] == ["dd_target = 0.2 > 0.1"]
     assert n["speed_offset_measured"] == pytest.approx(0.010, abs=1e-3)
+    # measured on netgen's band only: not claimed for the default rectangles
+    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
+    assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
     n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
     assert not n["step_converged"] and len(n["differs_in"]) == 2
     assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
-    # the viscous case: the default band is 7.2 % below the finest band measured there,
-    # netgen's finer bands 4.2-4.4 %; of the coarser bands only the structured h 0.177 and
-    # 0.125 come within 2 %
+    # the viscous case: netgen's band h 0.25 (the default until stop 23) is 7.2 % below the
+    # finest band measured there, netgen's finer bands 4.2-4.4 %; of the coarser bands only
+    # the structured h 0.177 and 0.125 come within 2 %
     assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
-    v = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
+    v = cutting_numerics(cutting_config(tau=0.1, band_mesh="free"))["viscous_band"]
     assert not v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(
         2.3116 / 2.4909 - 1.0, rel=1e-12)
     assert v["reference"] == band_reference(0.1)["speed"] == 2.4909
     assert "structured h 0.177" in v["note"]
-    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177))["viscous_band"]
+    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177, band_mesh="free"))["viscous_band"]
     assert not v["within_2_percent"]
     v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177,
                                         band_mesh="structured"))["viscous_band"]
@@ -290,7 +293,7 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     v = cutting_numerics(cutting_config(tau=0.3, band_h=0.2))["viscous_band"]
     assert v["within_2_percent"] is None and "has not been measured" in v["note"]
     # no band is mesh-converged; the offset of the measured ones from the finest one
-    b = cutting_numerics(cutting_config())["band"]
+    b = cutting_numerics(cutting_config(band_mesh="free"))["band"]
     assert not b["mesh_converged"] and b["band_mesh"] == "free" and b["band_diagonal"] is None
     ref = band_reference(0.0)
     assert b["reference"] == ref["speed"] and ref["band_h"] == 0.088
@@ -305,8 +308,12 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
                                             [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088],
                                             [0.088, 0.0625], [0.177, 0.1]]
-    assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625]]
-    assert all(r[-1] > 0.3 for r in fit["outside"][1:])
+    # (and the default's cells 0.25 x 0.154 and 0.25 x 0.15, which lie on it to 1 %: -0.051
+    # and -0.016; only the longest cells, aspect 2.8 and 4, leave it)
+    assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625],
+                                               [0.25, 0.15], [0.25, 0.154]]
+    assert all(r[-1] > 0.3 for r in fit["outside"][1:3])
+    assert all(abs(r[-1]) < 0.06 for r in fit["outside"][3:])
     assert fit["A"] < 0.0 < fit["B"]      # finer across: faster; finer along: slower
     assert fit["limit"] == pytest.approx(5.5063, abs=1e-4)
     # the plane holds to about 1.6 % of the speed (largest residual 0.086), and leaving out any
@@ -321,7 +328,7 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     # -7.6 % at 0.177, viscous -4.9 % and -4.4 %)
     for tau, h, v2, off2 in ((0.0, 0.25, 5.0762, -0.078), (0.1, 0.25, 2.4309, -0.049),
                              (0.0, 0.177, 5.0868, -0.076), (0.1, 0.177, 2.4416, -0.044)):
-        n2 = cutting_numerics(cutting_config(tau=tau, order=2, band_h=h))
+        n2 = cutting_numerics(cutting_config(tau=tau, order=2, band_h=h, band_mesh="free"))
         b2 = n2["viscous_band" if tau else "band"]
         assert b2["speed_measured"] is None and b2["speed_measured_cell_window"] == v2
         assert b2["offset_from_estimated_limit"] == pytest.approx(off2, abs=1e-3)
@@ -342,10 +349,24 @@ def test_summary_names_non_converged_numerics(monkeypatch):
     # limit by at most 0.64 %
     assert vf["max_residual"] < 0.01 and None not in vf["loo_limits"]
     assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"]) < 0.01
-    vb = cutting_numerics(cutting_config(tau=0.1))["viscous_band"]
+    vb = cutting_numerics(cutting_config(tau=0.1, band_mesh="free"))["viscous_band"]
     assert vb["estimated_limit"] == vf["limit"]
     assert vb["offset_from_estimated_limit"] == pytest.approx(2.3116 / vf["limit"] - 1.0,
                                                               rel=1e-12)
+    # the default band (stop 23): rectangles 0.25 along x 0.154 across (13 columns), where
+    # the two errors of the cell nearly cancel; measured over [31, 45] only, and outside the
+    # fit's range (cells longer than 0.18), so the estimates are not fitted through it:
+    # elastic -1.2 %, viscous +0.6 % from them
+    d = cutting_numerics(cutting_config(tau=0.1))
+    for key, v1, lim, off1 in (("band", 5.4378, fit["limit"], -0.012),
+                               ("viscous_band", 2.5699, vf["limit"], +0.006)):
+        b1 = d[key]
+        assert b1["band_mesh"] == "structured" if key == "band" else True
+        assert b1["speed_measured"] is None and b1["speed_measured_cell_window"] == v1
+        assert b1["offset_from_estimated_limit"] == pytest.approx(v1 / lim - 1.0, rel=1e-12)
+        assert b1["offset_from_estimated_limit"] == pytest.approx(off1, abs=1e-3)
+        assert "h 0.25 (0.154 across) gives" in b1["note"]
+    assert [0.25, 0.154] in [r[:2] for r in fit["outside"]]
     b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
     assert b["speed_measured"] == 0.0 and "does not run through" in b["note"]
     b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]

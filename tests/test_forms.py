@@ -13,7 +13,7 @@ from ngvpf.kinematics import MembraneKinematics
 RTOL = 1e-12
 
 
-def _setup(mesh, expanded=False):
+def _setup(mesh, expanded=False, affine=False, power=1):
     X = ngs.FESpace([ngs.VectorH1(mesh, order=1, dirichlet="left"), ngs.H1(mesh, order=1)])
     (ut, dt_) = X.TrialFunction()
     kin = MembraneKinematics
@@ -25,12 +25,12 @@ def _setup(mesh, expanded=False):
     gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
     stored = energies.degradation(dt_, 1e-6) * energies.psi_eq(C)
     damage = (energies.fracture_energy_density(dt_, gd2, chi)
-              + energies.damage_viscous_increment(dt_, dstar, chi, step))
+              + energies.damage_viscous_increment(dt_, dstar, chi, step ** power))
     whole = ngs.BilinearForm(X, symmetric=True)
     whole += ngs.Variation((stored + damage).Compile() * ngs.dx)
     key = (lambda: (step.Get(), dstar.vec.FV().NumPy())) if expanded else None
     split = SplitEnergyForm(X, stored.Compile(), damage.Compile(), ngs.dx, step.Get,
-                            data_key=key)
+                            data_key=key, affine_in=step if affine else None)
     split.dstar = dstar
     x = ngs.GridFunction(X)
     x.components[0].Set((0.2 * ngs.x * ngs.y, 0.1 * ngs.x))
@@ -62,6 +62,42 @@ def test_split_form_equals_the_single_variation(square_mesh):
     # split form must notice (a stale Hessian differs far beyond round-off on the d-d block)
     step.Set(0.01)
     _compare(whole, split, x)
+
+
+@pytest.mark.parametrize("expanded", [False, True])
+def test_hessian_affine_in_the_step_is_combined_not_assembled(square_mesh, expanded):
+    """affine_in: the quadratic Hessian K_0 + K_1/dt from two assemblies, for every later step
+    (dt over four decades: the K_1/dt part dominates K_0 by up to 1e4, and the combination
+    still agrees to round-off), without assembling the quadratic form again."""
+    whole, split, x, step = _setup(square_mesh, expanded=expanded, affine=True)
+    _compare(whole, split, x)
+    calls = []
+
+    class Counting:                        # the form, with its assemblies counted
+        def __init__(self, form):
+            self.form = form
+
+        def __getattr__(self, name):
+            return getattr(self.form, name)
+
+        def AssembleLinearization(self, v):  # noqa: N802
+            calls.append(1)
+            self.form.AssembleLinearization(v)
+
+    split.quadratic = Counting(split.quadratic)
+    for dt in (0.01, 1e-4, 0.3, 0.05):
+        step.Set(dt)
+        x.FV().NumPy()[:] *= 0.9
+        _compare(whole, split, x)
+    assert not calls
+
+
+def test_hessian_not_affine_in_the_step_is_refused(square_mesh):
+    # 3 chi/(4 dt^2) (d - d*)^2 is not affine in 1/dt: the check at the first assembly says so
+    _, split, x, step = _setup(square_mesh, affine=True, power=2)
+    with pytest.raises(ValueError, match="not affine in 1/p"):
+        split.AssembleLinearization(x)
+    assert step.Get() == 0.05          # the parameter is restored
 
 
 def test_split_form_matrix_object_is_kept(square_mesh):

@@ -17,8 +17,12 @@ def test_every_shipped_spec_loads_as_its_kind():
 def test_the_paper_specimen_is_the_dataclass_default():
     # MODEL.md: [0, 40] x [0, 100], a0 = 10.  The dataclass defaults and the spec file say the
     # same; this keeps them from drifting apart
+    # (the band excepted: the file meshes it in the rectangles of the default cutting runs)
     g = geometry_spec("pure_shear")
-    assert g == MembraneGeometry()
+    band = ("band_mesh", "band_h_across")
+    assert {k: v for k, v in g.to_dict().items() if k not in band} == {
+        k: v for k, v in MembraneGeometry().to_dict().items() if k not in band}
+    assert (g.band_mesh, g.band_h, g.band_h_across) == ("structured", 0.25, 0.154)
     assert (g.half_width, g.height, g.crack_length) == (40.0, 100.0, 10.0)
     b = geometry_spec("bar")
     assert (b.length, b.weak_factor) == (40.0, 0.99)        # Fig. 5: 1 % weaker centre
@@ -27,6 +31,13 @@ def test_the_paper_specimen_is_the_dataclass_default():
 def test_changes_replace_fields_and_are_validated():
     g = geometry_spec("pure_shear", band_h=0.1, band_mesh="structured")
     assert (g.band_h, g.band_mesh, g.height) == (0.1, "structured", 100.0)
+    # the file's column width belongs to its band_h and band_mesh: a change of either alone
+    # gives squares (band_h refines both ways; a free band has no columns), a change of the
+    # diagonal keeps it
+    assert g.band_h_across is None
+    assert geometry_spec("pure_shear", band_mesh="free").band_h_across is None
+    assert geometry_spec("pure_shear", band_diagonal="rising").band_h_across == 0.154
+    assert geometry_spec("pure_shear", band_h=0.2, band_h_across=0.1).band_h_across == 0.1
     with pytest.raises(ParameterError, match=r"band_h = 0.9 is out of range.*\(0.0, 0.5\]"):
         geometry_spec("pure_shear", band_h=0.9)
     with pytest.raises(ParameterError, match=r"unknown key.*\['thickness'\]"):

@@ -64,6 +64,11 @@ def test_summary_names_the_measured_mesh_error():
     assert "7.2 %" in n["note"]
     assert prenotched_numerics(prenotched_config(0.1, 100.0, band_h=0.2))[
         "mesh_offsets_measured"] is None
+    # measured on netgen's bands: a structured band of the same size is not given their offsets
+    assert prenotched_config(0.1, 100.0).geometry.band_mesh == "free"
+    cfg = prenotched_config(0.1, 100.0)
+    s = prenotched_numerics(cfg.replace(geometry=cfg.geometry.replace(band_mesh="structured")))
+    assert s["mesh_offsets_measured"] is None and "structured band h 0.25" in s["note"]
     # the sequence is monotone in the peak stress at both rates (what the note relies on)
     for seq in PRENOTCHED_MESH_SEQUENCE.values():
         peaks = [seq[h][1] for h in sorted(seq, reverse=True)]

@@ -113,3 +113,44 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     m.restore()
     p.set_load(0.0, 1.0, d_max=0.99)
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.995)
+
+
+def test_p1_jacobians_equal_the_interpolated_ones(square_mesh):
+    """The admissibility check of P1 membranes computes det F per triangle in numpy; it must
+    be the interpolated det F at every quadrature point of the triangle (constant there), for
+    a smooth deformation and for one that inverts some triangles."""
+    m = membrane_model(square_mesh, 0.0, 1)
+    assert m._p1_edges is not None
+    n_pts = len(m.cv.rules[ngs.TRIG])
+    for scale in (0.3, 3.0):                  # 3.0 folds the square: some det F < 0
+        g = ngs.GridFunction(m.V)
+        g.Set((scale * ngs.sin(3 * ngs.x) * ngs.y, 0.2 * scale * ngs.x * ngs.x))
+        fast = m.jacobians(g.vec)
+        m._ut.vec.data = g.vec
+        m._detF.Interpolate(ngs.Det(ngs.Id(2) + ngs.Grad(m._ut)))
+        slow = m._detF.vec.FV().NumPy().reshape(-1, n_pts)
+        assert np.allclose(slow, fast[:, None], rtol=1e-12, atol=1e-12)
+        assert m.admissible(g.vec) == (scale == 0.3)
+    # P2 keeps the interpolation (det F varies in a triangle)
+    assert membrane_model(square_mesh, 0.0, 2)._p1_edges is None
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_ledger_integrated_equals_the_point_sum(square_mesh, order):
+    """The ledger integrates its densities with ngs.Integrate when that uses the points of the
+    viscous strain's rule (checked at set-up on random point values); the energies must be
+    the weighted point sums, here with Cv, Cv_n, d and u all non-trivial."""
+    m = membrane_model(square_mesh, 5.0, order)
+    assert m._ledger_order == 2 * order
+    m.u.Set((0.3 * ngs.x * ngs.y, 0.1 * ngs.sin(ngs.x)))
+    m.d.Set(0.4 * ngs.x * ngs.y)
+    rng = np.random.default_rng(1)
+    for g in (m.cv.gf, m.cv.gf_n):
+        a = g.vec.FV().NumPy().reshape(3, -1)
+        a[0], a[1], a[2] = rng.uniform(1, 1.2, a.shape[1]), rng.uniform(-.1, .1, a.shape[1]), 1.0
+    fast = m.ledger_densities(0.01)
+    m._ledger_order = None
+    slow = m.ledger_densities(0.01)
+    assert fast.keys() == slow.keys()
+    for k in fast:
+        assert fast[k] == pytest.approx(slow[k], rel=1e-12, abs=1e-14), k

@@ -113,11 +113,11 @@ class MembraneProblem(LoadedProblem):
 CONVERGED_CUTTING = {"time_scheme": "bdf2", "dd_target": 0.1}
 
 #: Steady speed of the elastic case at other step settings, measured, relative to the default
-#: ones (same run, h = 0.25, BDF2, dd 0.1: 4.339): key = (band_h, time_scheme, dd_target
-#: or "dt=<fixed step>").
+#: ones (same run, netgen's band h = 0.25, BDF2, dd 0.1: 4.339): key = (band_mesh, band_h,
+#: time_scheme, dd_target or "dt=<fixed step>"); measured on netgen's band only.
 MEASURED_SPEED_OFFSETS = {
-    (0.25, "bdf2", 0.2): 4.3830 / 4.3393 - 1.0,
-    (0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
+    ("free", 0.25, "bdf2", 0.2): 4.3830 / 4.3393 - 1.0,
+    ("free", 0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
 }
 
 #: Mean speed over a in [31, 65] of the two measured cutting cases (lambda_pre 2, chi 15,
@@ -153,17 +153,21 @@ BAND_SPEEDS = {
 #: diagonals, squares and rectangles, for the cases of :data:`BAND_SPEEDS`: tau ->
 #: {(band_h, band_h_across): speed} (band_h_across ``None``: squares).  The elastic square runs'
 #: histories were not kept (stop 13's notes give these windows); every other run is in
-#: ``tests/data/reference_runs/``.
+#: ``tests/data/reference_runs/``.  The cells 0.25 x 0.15 and 0.25 x 0.154 (14 and 13 columns:
+#: 0.143 and 0.154 across) are the cells of the default band (``geometries/pure_shear.toml``,
+#: 0.154 across) and the next finer column width; they lie outside the fit's range
+#: (:data:`CELL_FIT_MAX_H`) and do not enter it.
 CELL_SPEEDS = {
     0.0: {
         (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
         (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
         (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089, (0.088, 0.0625): 5.3396,
-        (0.177, 0.1): 5.6304,
+        (0.177, 0.1): 5.6304, (0.25, 0.15): 5.5704, (0.25, 0.154): 5.4378,
     },
     0.1: {
         (0.177, None): 2.4619, (0.125, None): 2.4835, (0.088, None): 2.4966,
         (0.125, 0.0625): 2.5482, (0.0625, 0.125): 2.4626,
+        (0.25, 0.15): 2.5996, (0.25, 0.154): 2.5699,
     },
 }
 #: the window of :data:`CELL_SPEEDS`
@@ -384,7 +388,7 @@ def cutting_numerics(config) -> dict:
         out["viscous_band"] = {"band_h": g.band_h,
                                **_band_against_reference(g, 0.1, config.discretisation.order_u)}
     if differs:
-        key = (g.band_h, s.time_scheme, step)
+        key = (g.band_mesh if g.band_h_across is None else None, g.band_h, s.time_scheme, step)
         if key in MEASURED_SPEED_OFFSETS:
             off = MEASURED_SPEED_OFFSETS[key]
             out["speed_offset_measured"] = off
@@ -572,7 +576,7 @@ def prenotched_numerics(config) -> dict:
     the finest band of :data:`PRENOTCHED_MESH_SEQUENCE` (``None`` where not measured)."""
     h = config.geometry.band_h
     offsets = {}
-    measured = config.discretisation.order_u == 1
+    measured = config.discretisation.order_u == 1 and config.geometry.band_mesh == "free"
     for rate, seq in PRENOTCHED_MESH_SEQUENCE.items() if measured else ():
         finest = min(seq)
         if h in seq:
@@ -588,8 +592,9 @@ def prenotched_numerics(config) -> dict:
                        f"with refinement; onset and peak stretch per rate in "
                        f"mesh_offsets_measured")
     else:
-        out["note"] = (f"band h {h:g}, order_u {config.discretisation.order_u}: not in the "
-                       f"measured mesh sequence (P1; "
+        out["note"] = (f"{config.geometry.band_mesh} band h {h:g}, order_u "
+                       f"{config.discretisation.order_u}: not in the measured mesh sequence "
+                       f"(netgen's bands, P1; "
                        f"ngvpf.problems.membrane.PRENOTCHED_MESH_SEQUENCE)")
     return out
 
