@@ -46,7 +46,7 @@ class SplitEnergyForm:
         ``K_q(p) = K_0 + K_1 / p`` (the damage viscosity ``3 chi/(4 dt) (d - d*)^2`` beside the
         fracture energy, ``p = dt/alpha``).  Then ``K_0`` and ``K_1`` are assembled once, by
         the same ``Variation`` at ``p = 1e300`` and ``p = 1``, and a new step length costs a
-        vector update instead of an assembly (40 ms of a 290 ms elastic cutting step).  The
+        vector update instead of an assembly (28 ms of a 290 ms elastic cutting step).  The
         first combination is checked against a direct assembly at the current ``p``, so an
         energy that is not affine in ``1/p`` raises instead of being linearised wrongly.
     data_key : callable, optional

@@ -332,8 +332,8 @@ class PhaseFieldModel:
         """``det F`` of the displacement vector ``vec``: at the quadrature points, or for P1
         membranes (``det F`` constant in a triangle) one value per element, from the
         deformed and reference edge vectors ``det[x1 - x0, x2 - x0] / det[X1 - X0, X2 - X0]``
-        in numpy (a line search calls this at every trial point; 1 ms here against 5 ms
-        for the interpolation at the points, tested equal)."""
+        in numpy (a line search calls this at every trial point; on the default cutting mesh,
+        one thread, 1 ms against 17 ms for the interpolation at the points; tested equal)."""
         if self._p1_edges is None:
             self._ut.vec.data = vec
             self._detF.Interpolate(self.kin.jacobian(self.kin.deformation(self._ut)))
@@ -615,8 +615,9 @@ class PhaseFieldModel:
         """The order for which ``ngs.Integrate(cf, mesh, order)`` uses exactly the points of
         the viscous strain's rule (so that it reads the quadrature-point fields right), or
         ``None``.  Checked on a field of random point values: its integral must be
-        ``weights . values``.  Integrating the ledger densities so takes a quarter of the time
-        of interpolating them at the points and summing (7 against 27 ms on 23000 triangles)."""
+        ``weights . values``.  Integrating the ledger densities so takes less than half the
+        time of interpolating them at the points and summing (viscous, default cutting mesh,
+        one thread: 39 against 87 ms)."""
         order = 2 * self.disc.irs_order
         probe = ngs.GridFunction(self.cv.scalar_space)
         vals = probe.vec.FV().NumPy()
