@@ -69,6 +69,13 @@ class StepInfo:
     coupled_work: dict = field(default_factory=dict)
 
 
+def _edge_determinants(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """``det[x1 - x0, x2 - x0]`` of the triangles ``tri`` (vertex indices) with vertex
+    coordinates ``x`` (twice the signed areas)."""
+    e1, e2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
+    return e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+
+
 class PhaseFieldModel:
     """Fields and forms of the model on ``mesh``.
 
@@ -340,9 +347,8 @@ class PhaseFieldModel:
             return self._detF.vec.FV().NumPy().copy()
         tri, X, det_ref = self._p1_edges
         u = vec.FV().NumPy()
-        x = X + np.stack([u[: len(X)], u[len(X): 2 * len(X)]], axis=1)
-        e1, e2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
-        return (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / det_ref
+        return _edge_determinants(X + np.stack([u[: len(X)], u[len(X): 2 * len(X)]], axis=1),
+                                  tri) / det_ref
 
     def _p1_jacobian_data(self):
         """Triangles, vertex coordinates and reference determinants of a P1 membrane (its
@@ -356,8 +362,7 @@ class PhaseFieldModel:
             return None
         tri = np.array([[v.nr for v in el.vertices] for el in mesh.Elements(ngs.VOL)])
         X = np.array([mesh[ngs.NodeId(ngs.VERTEX, i)].point for i in range(mesh.nv)])
-        e1, e2 = X[tri[:, 1]] - X[tri[:, 0]], X[tri[:, 2]] - X[tri[:, 0]]
-        return tri, X, e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        return tri, X, _edge_determinants(X, tri)
 
     # -- viscous mode ------------------------------------------------------------------------
     def set_viscous_mode(self, mode: str, dt: float | None = None):
