@@ -219,8 +219,8 @@ class ViscousStrain:
         ``bdf2 = (alpha, c_n, c_prev)`` from :func:`bdf2_weights` selects BDF2; ``None``
         backward Euler.
         """
+        self.set_base(self.gf_n)
         base, hq = self._base_arrays()
-        base[...] = self._arrays(self.gf_n)
         hq[:] = h
         self.bdf2_fallback = 0
         if bdf2 is None or h == 0.0 or math.isinf(h):
