@@ -23,10 +23,15 @@ Target (issue 6): cost per step growing no faster than dofs^1.2.
     OPENBLAS_NUM_THREADS=1 python bench/scaling.py [--band-h 0.5,0.25,0.177,0.125,0.1]
         [--repeat 5] [--threads N] [--out DIR]
     OPENBLAS_NUM_THREADS=1 python bench/scaling.py --steps [--band-h 0.25,0.177,0.125,0.1]
-        [--taus 0,0.1] [--threads N] [--out DIR]
+        [--taus 0,0.1] [--band-mesh free|structured] [--threads N] [--out DIR]
+
+``--band-mesh structured`` runs the structured bands of the default band's cell shape (cells
+``band_h`` along the crack line by 0.616 ``band_h`` across; 0.25 is the default band) instead
+of netgen's.
 
 Writes ``DIR/scaling.json`` and ``DIR/scaling.png`` (log-log, with the fitted slopes); with
-``--steps``, ``DIR/scaling_steps.json`` and ``DIR/scaling_steps.png``.
+``--steps``, ``DIR/scaling_steps.json`` and ``DIR/scaling_steps.png`` (``--band-mesh
+structured``: ``scaling_steps_structured.*``).
 """
 from __future__ import annotations
 
@@ -50,6 +55,7 @@ from ngvpf import plots, results  # noqa: E402
 from ngvpf.problems.membrane import MembraneProblem  # noqa: E402
 from ngvpf.runner import run, task_manager  # noqa: E402
 from ngvpf.solvers import COUPLED_WORK  # noqa: E402
+from ngvpf.geometry import geometry_spec  # noqa: E402
 from ngvpf.study import finished_run  # noqa: E402
 
 #: crack lengths between which the per-step figures are taken (see the module docstring)
@@ -122,12 +128,22 @@ def fit_slope(x, y):
 WORK_COLUMNS = ("cuts",) + tuple(f"coupled_{k}" for k in COUPLED_WORK)
 
 
-def step_config(band_h, tau, window=STEP_WINDOW, quick=False):
-    """The default cutting run on netgen's band ``band_h``, ended when the tip reaches
-    ``window[1]``."""
+def default_aspect() -> float:
+    """``band_h_across / band_h`` of the default band (``geometries/pure_shear.toml``)."""
+    g = geometry_spec("pure_shear")
+    return g.band_h_across / g.band_h
+
+
+def step_config(band_h, tau, window=STEP_WINDOW, quick=False, band_mesh="free"):
+    """The default cutting run on a band of size ``band_h``, ended when the tip reaches
+    ``window[1]``: netgen's band (``band_mesh = "free"``, the sequence of stops 13-21) or the
+    structured band of the default's cell shape, ``band_h`` along the crack line by
+    ``band_h`` times :func:`default_aspect` across it (``"structured"``)."""
+    across = band_h * default_aspect() if band_mesh == "structured" else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
-        cfg = cutting_config(tau=tau, band_h=band_h, band_mesh="free", quick=quick)
+        cfg = cutting_config(tau=tau, band_h=band_h, band_mesh=band_mesh,
+                             band_h_across=across, quick=quick)
     return cfg.replace(loading=cfg.loading.replace(a_stop=window[1]))
 
 
@@ -164,10 +180,12 @@ def step_figures(history, window=STEP_WINDOW):
                for k in WORK_COLUMNS if k in rows[0]}}
 
 
-def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=False):
-    """Per-step figures (:func:`step_figures`) of the real cutting run at band ``band_h``,
-    run into ``out`` (or read from it if a finished run of the same configuration is there)."""
-    cfg = step_config(band_h, tau, window, quick)
+def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=False,
+                  band_mesh="free"):
+    """Per-step figures (:func:`step_figures`) of the real cutting run at band ``band_h``
+    (:func:`step_config`), run into ``out`` (or read from it if a finished run of the same
+    configuration is there)."""
+    cfg = step_config(band_h, tau, window, quick, band_mesh)
     done = finished_run(out.parent, cfg, free=())
     if done is not None:
         history = results.read_csv(done / "history.csv")
@@ -176,7 +194,9 @@ def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=F
         res = run(cfg, out, overwrite=True, threads=threads)
         history, summary = res.history, res.summary
     dofs = summary["dofs"]
-    return {"band_h": band_h, "tau": tau, "dofs": dofs["u"] + dofs["d"], "dofs_u": dofs["u"],
+    return {"band_h": band_h, "band_h_across": cfg.geometry.band_h_across,
+            "band_mesh": band_mesh, "tau": tau, "dofs": dofs["u"] + dofs["d"],
+            "dofs_u": dofs["u"],
             "run_dir": str(out if done is None else done), "reused": done is not None,
             **step_figures(history, window)}
 
@@ -207,8 +227,9 @@ def main_steps(a):
     for tau in taus:
         rows = []
         for h in hs:
-            row = measure_steps(h, tau, a.out / f"steps_tau{tau:g}_h{h:g}", a.threads,
-                                window, a.quick)
+            tag = "" if a.band_mesh == "free" else f"_{a.band_mesh}"
+            row = measure_steps(h, tau, a.out / f"steps_tau{tau:g}_h{h:g}{tag}", a.threads,
+                                window, a.quick, a.band_mesh)
             rows.append(row)
             print(f"tau {tau:g}, band h {h:6.3f}: dofs {row['dofs']:7d}  "
                   f"{row['window_steps']:4d} steps in a = {window}  "
@@ -225,11 +246,12 @@ def main_steps(a):
               f"{slopes['t_per_newton_s']:.2f}, per unit of crack {slopes['t_per_a_s']:.2f}; "
               f"target: per step <= 1.2", flush=True)
     a.out.mkdir(parents=True, exist_ok=True)
-    results.write_json(a.out / "scaling_steps.json",
+    name = "scaling_steps" + ("" if a.band_mesh == "free" else f"_{a.band_mesh}")
+    results.write_json(a.out / f"{name}.json",
                        {"threads": a.threads, "window": list(window), "quick": a.quick,
-                        "cases": cases})
-    plots.scaling_steps(cases, a.out / "scaling_steps.png")
-    print(f"-> {a.out / 'scaling_steps.json'}, {a.out / 'scaling_steps.png'}")
+                        "band_mesh": a.band_mesh, "cases": cases})
+    plots.scaling_steps(cases, a.out / f"{name}.png")
+    print(f"-> {a.out / (name + '.json')}, {a.out / (name + '.png')}")
 
 
 def main(argv=None):
@@ -245,6 +267,10 @@ def main(argv=None):
     ap.add_argument("--taus", default="0,0.1", help="--steps: the cases (tau)")
     ap.add_argument("--window", default=",".join(f"{v:g}" for v in STEP_WINDOW),
                     help="--steps: crack lengths A0,A1 of the steps timed")
+    ap.add_argument("--band-mesh", choices=("free", "structured"), default="free",
+                    help="--steps: netgen's bands (default; the sequence of stops 13-21) or "
+                         "structured bands of the default band's cell shape (band_h along by "
+                         "band_h * 0.616 across)")
     ap.add_argument("--quick", action="store_true",
                     help="--steps on the reduced specimen (a test of the bench, not a figure)")
     a = ap.parse_args(argv)

@@ -291,11 +291,17 @@ class ProjectedNewton:
     model accounts for (the time stepper books it, :class:`ngvpf.stepper.Stepper`).
 
     Near the solution an iteration is cheaper without a new Hessian: once a full step has cut
-    the decrement by 1e-3 or more, up to ``chord_steps`` chord steps with the last
-    factorisation follow (a gradient and a solve each, about a tenth of an iteration), as long
-    as each shrinks the decrement by ``chord_rate`` and keeps the active set; the convergence
-    test is the same.  In the cutting runs this saves a third of the assemblies (2.64 -> 1.77
-    per step) and a fifth of the wall time, with the same crack history to 6 digits.
+    the decrement by ``chord_entry`` (1e-2) or more, up to ``chord_steps`` (5) chord steps
+    with the last factorisation follow (a gradient and a solve each, about a sixth of an
+    iteration), as long as each shrinks the decrement by ``chord_rate`` (0.3) and keeps the
+    active set; the convergence test is the same.  In the cutting runs this saves a third of
+    the assemblies (2.64 -> 1.77 per step) and a fifth of the wall time, with the same crack
+    history to 6 digits (entered at 1e-3 with rate 0.1 and 3 steps, stop 14).  Entered at
+    1e-2 with rate 0.3 and 5 steps (stop 24; default band, a = 10 -> 30, one thread): 2.28 ->
+    1.69 assemblies per step viscous and 1.59 -> 1.32 elastic, the time to reach a given
+    crack length the same to 2.6e-6; 14 % and 16 % off the propagation time of the two-thread
+    benchmark.  The viscous steps contract by 1e-3 to 4e-3 per full step (not
+    quadratically: the tip), just short of the old entry.
 
     From the second iteration on, the active set of the step's quadratic model starts from
     the previous iteration's final one (``qp_warm``; off: from the bounds the point sits on),
@@ -305,7 +311,7 @@ class ProjectedNewton:
 
     def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
                  maxit: int, inverse="sparsecholesky", admissible=None,
-                 timers: Timers | None = None, max_halvings=30, chord_steps=3,
+                 timers: Timers | None = None, max_halvings=30, chord_steps=5,
                  pattern_rings=3):
         self.form, self.gfx = form, gfx
         self.free = freedofs.copy()
@@ -334,7 +340,8 @@ class ProjectedNewton:
         self.qp_warm = True
         # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
-        self.chord_rate = 0.1
+        self.chord_entry = 1e-2
+        self.chord_rate = 0.3
         self.chords = 0
         # leave points of negative curvature along -p instead of raising (set per solve by
         # the caller, see the class docstring)
@@ -485,7 +492,7 @@ class ProjectedNewton:
     def _chord(self, x, r, inv, active, dec, energy, lower, upper):
         """Chord steps ``x <- P(x - K0^-1 r)`` with the last factorisation ``K0``, taken instead
         of a new assembly and factorisation once Newton contracts fast (a full step cut the
-        decrement by 1e-3): each costs a gradient and a solve.  Returns the decrement once it
+        decrement by ``chord_entry``): each costs a gradient and a solve.  Returns the decrement once it
         is below the tolerance, or ``None`` (``x`` and ``r`` at the last accepted chord point)
         when a step does not shrink it by ``chord_rate``, changes the active set or is not
         admissible; Newton then continues from there."""
@@ -609,8 +616,8 @@ class ProjectedNewton:
                     self.trace[-1]["decrement_after"] = dec_est / max(abs(energy), 1.0)
                 if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
                     return CoupledInfo(it, dec_est, int(act_new.sum()), **work)
-                if step == 1.0 and self.chord_steps > 0 and dec_est <= 1e-3 * dec:
-                    # superlinear contraction: the old Hessian is still a good one
+                if step == 1.0 and self.chord_steps > 0 and dec_est <= self.chord_entry * dec:
+                    # a contraction by chord_entry or more: the old Hessian is still a good one
                     before = self.chords
                     done = self._chord(x, r, inv, lo | up, dec_est, energy, lower, upper)
                     if done is not None:

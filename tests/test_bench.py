@@ -100,6 +100,22 @@ def test_scaling_step_figures_and_exponents():
     assert p["t_per_newton_s"] == pytest.approx(0.8)
 
 
+def test_scaling_structured_bands_keep_the_default_cell_shape():
+    """``--band-mesh structured`` refines the default band at its cell shape: at 0.25 it is
+    the default band itself (0.154 across, 13 columns), at 0.125 the cells are halved both
+    ways; netgen's bands have square (free) cells."""
+    sc = _scaling_module()
+    assert sc.default_aspect() == pytest.approx(0.154 / 0.25)
+    c = sc.step_config(0.25, 0.1, band_mesh="structured")
+    assert c.geometry == sc.cutting_config(tau=0.1).geometry
+    assert c.loading.a_stop == sc.STEP_WINDOW[1]
+    f = sc.step_config(0.125, 0.1, band_mesh="structured").geometry
+    assert (f.band_mesh, f.band_h, f.band_h_across) == ("structured", 0.125,
+                                                         pytest.approx(0.077))
+    g = sc.step_config(0.125, 0.1).geometry
+    assert (g.band_mesh, g.band_h, g.band_h_across) == ("free", 0.125, None)
+
+
 @pytest.mark.slow
 def test_scaling_steps_quick_runs_and_reuses(tmp_path):
     """``bench/scaling.py --steps`` on the reduced specimen: real runs at three band sizes,

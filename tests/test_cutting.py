@@ -227,7 +227,9 @@ def test_quick_cutting_regression():
 
     Gold values from this configuration (2026-12-14; re-measured 2026-12-18 with the coupled
     Newton's tolerance 1e-10 instead of 1e-14, which moved them by 9e-6 and 7e-6 relative,
-    1/300 of the default step's error, at 1.03 instead of 1.51 iterations per step).  The
+    1/300 of the default step's error, at 1.03 instead of 1.51 iterations per step; and again
+    with the chord steps entered at a contraction of 1e-2 instead of 1e-3, which moved them by
+    -1.2e-6 and -1.0e-6, 1/2000 of the step's error, at 1.01 iterations per step).  The
     dt -> 0 limit of the time to reach a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025,
     0.0125: 17.163, 17.173, 17.176; backward Euler extrapolates to 17.178); the default is
     0.25 % early.
@@ -243,8 +245,8 @@ def test_quick_cutting_regression():
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
     # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(14.351062, rel=1e-6)
-    assert t19 == pytest.approx(17.134053, rel=1e-6)
+    assert t15 == pytest.approx(14.351044, rel=1e-6)
+    assert t19 == pytest.approx(17.134036, rel=1e-6)
     # physics: within 0.5 % of the dt -> 0 limit (measured 0.25 %)
     assert t19 == pytest.approx(17.177, rel=5e-3)
     # the stored energy released per unit crack advance over a in [10, 19] is the tearing energy
