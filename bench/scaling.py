@@ -270,7 +270,7 @@ def main(argv=None):
     ap.add_argument("--band-mesh", choices=("free", "structured"), default="free",
                     help="--steps: netgen's bands (default; the sequence of stops 13-21) or "
                          "structured bands of the default band's cell shape (band_h along by "
-                         "band_h * 0.616 across)")
+                         f"band_h * {default_aspect():.3f} across)")
     ap.add_argument("--quick", action="store_true",
                     help="--steps on the reduced specimen (a test of the bench, not a figure)")
     a = ap.parse_args(argv)
