@@ -216,13 +216,14 @@ class PhaseFieldModel:
             e_f = energies.fracture_energy_density(self.d, ngs.InnerProduct(gd, gd), mat.chi)
             ddot = w0 * self.d + w1 * self.d_n + w2 * self.d_prev_gf
             d_d = (1.5 * mat.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
-        # the six densities are interpolated at the quadrature points in one pass and summed
-        # with the quadrature weights (Integrate(cf*dx) takes scalar functions only); once per
-        # step, but at 0.07 s interpreted (7 % of a default cutting step) worth compiling
+        # the six densities in one vector function, integrated in one pass by
+        # Integrate(cf, mesh, order) on the viscous strain's points (_integrate_order), else
+        # interpolated there and summed with the weights; once per step, but at 0.07 s
+        # interpreted (7 % of a default cutting step) worth compiling
         fast = self.solver.compile != "none"
         self._ledger_cf = self._compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d,
                                                                  p_v)))
-        self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
+        self._ledger_gf = None            # point values of the densities (when not integrated)
         self.weights = self.cv.weights()
         self._ledger_order = self._integrate_order()
         psi = energies.psi_eq(C)
@@ -648,6 +649,8 @@ class PhaseFieldModel:
             vals = np.asarray(ngs.Integrate(self._ledger_cf, self.mesh,
                                             order=self._ledger_order), dtype=float)
         else:
+            if self._ledger_gf is None:
+                self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
             self._ledger_gf.Interpolate(self._ledger_cf)
             vals = self._ledger_gf.vec.FV().NumPy().reshape(6, -1) @ self.weights
         e_eq, e_neq, e_f, d_v, p_d, p_v = (float(x) for x in vals)
