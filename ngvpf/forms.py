@@ -60,12 +60,30 @@ class SplitEnergyForm:
         energy and gradient integrations of a cutting step were of this part, each costing
         about as much as one of the nonlinear part).
 
+    shift : callable, optional
+        With ``affine_in``: returns a vector ``z`` (of the space) such that the quadratic part
+        is ``E_q(x) = F(x) + V(x - z)/p`` with ``F`` and the homogeneous quadratic ``V``
+        independent of ``p`` and ``z`` (the fracture energy and the damage viscosity
+        ``3 chi/(4 dt) (d - d*)^2``, ``z = d*``).  Then ``V(y) = 1/2 y . K_1 y`` and
+        ``F(x) = F(0) + b . x + 1/2 x . K_0 x`` with ``F(0)`` and ``b`` integrated once, and
+        the expansion at a new data key is two matrix-vector products instead of an
+        integration of the quadratic part's energy and gradient (23 ms of a viscous cutting
+        step, one thread):
+
+            E_q(x) = F(0) + b . x + 1/2 x . K_0 x + 1/(2p) (x - z) . K_1 (x - z),
+            r_q(x) = b + K_0 x + K_1 (x - z) / p.
+
+        The first expansion is checked against the integration, so a quadratic part of
+        another form raises instead of being evaluated wrongly.
+
     The matrix ``mat`` is the nonlinear form's, with the quadratic Hessian added after every
     assembly: the same object from call to call, so a direct solver can reuse its analysis.
     """
 
     def __init__(self, space, nonlinear, quadratic, dx, hessian_key, data_key=None,
-                 affine_in=None):
+                 affine_in=None, shift=None):
+        if shift is not None and (affine_in is None or data_key is None):
+            raise ValueError("SplitEnergyForm: shift needs affine_in and data_key")
         self.nonlinear = ngs.BilinearForm(space, symmetric=True)
         self.nonlinear += ngs.Variation(nonlinear * dx)
         self.quadratic = ngs.BilinearForm(space, symmetric=True)
@@ -77,6 +95,10 @@ class SplitEnergyForm:
         self._data_key = data_key
         self._affine = affine_in
         self._k0 = self._k1 = None        # K_q = K_0 + K_1/p (affine_in)
+        self._shift = shift
+        self._m0 = self._m1 = None        # K_0 and K_1 as matrices, F(0) and b (shift)
+        self._f0, self._b = 0.0, None
+        self._shift_checked = False
         self._expanded_key = None         # data key of the expansion point x0
         self._x0 = self._r0 = self._s = None
         self._e0 = 0.0
@@ -157,6 +179,23 @@ class SplitEnergyForm:
                              f"1/p (affine_in): K_0 + K_1/p differs from the assembly at p = "
                              f"{value:g} by {ngs.Norm(combined) / scale:.1e} (relative)")
         self._k0, self._k1 = k0, k1
+        if self._shift is not None:
+            self._shift_parts(x, p, value)
+
+    def _shift_parts(self, x, p, value):
+        """``K_0``, ``K_1`` as matrices and ``F(0)``, ``b``: the quadratic part's energy and
+        gradient at ``x = 0`` with ``1/p`` below every double's resolution (``shift``)."""
+        self._m0, self._m1 = self.quadratic.mat.CreateMatrix(), self.quadratic.mat.CreateMatrix()
+        self._m0.AsVector().data = self._k0
+        self._m1.AsVector().data = self._k1
+        zero, self._b = x.CreateVector(), x.CreateVector()
+        zero[:] = 0.0
+        try:
+            p.Set(1e300)
+            self.quadratic.Apply(zero, self._b)
+            self._f0 = self.quadratic.Energy(zero)
+        finally:
+            p.Set(value)
 
     def _step_from_x0(self, x):
         """``s = x - x0``, with a new expansion point ``x0 = x`` (its energy, gradient and the
@@ -169,12 +208,44 @@ class SplitEnergyForm:
         if self._expanded_key is None or not _same_key(key, self._expanded_key):
             self._quadratic_hessian(x)
             self._x0.data = x
-            self.quadratic.Apply(x, self._r0)
-            self._e0 = self.quadratic.Energy(x)
+            if self._m0 is None:
+                self.quadratic.Apply(x, self._r0)
+                self._e0 = self.quadratic.Energy(x)
+            else:
+                self._e0 = self._shifted_expansion(x)
             self._expanded_key = tuple(k.copy() if isinstance(k, np.ndarray) else k
                                        for k in key)
         self._s.data = x - self._x0
         return self._s
+
+    def _shifted_expansion(self, x) -> float:
+        """``E_q(x)``, with ``r_q(x)`` into ``_r0``, by the matrix-vector products of
+        ``shift``; the first one is checked against the integration."""
+        inv_p = 1.0 / self._affine.Get()
+        y, k1y = x.CreateVector(), x.CreateVector()
+        y.data = x - self._shift()
+        k1y.data = self._m1 * y
+        r = self._r0
+        r.data = self._m0 * x
+        e = self._f0 + ngs.InnerProduct(self._b, x) + 0.5 * ngs.InnerProduct(x, r) \
+            + 0.5 * inv_p * ngs.InnerProduct(y, k1y)
+        r.data += self._b
+        r.data += inv_p * k1y
+        if not self._shift_checked:
+            r_int = x.CreateVector()
+            self.quadratic.Apply(x, r_int)
+            e_int = self.quadratic.Energy(x)
+            r_int.data -= r
+            scale_r = max(ngs.Norm(r), 1e-300)
+            scale_e = max(abs(e_int), abs(self._f0), 1e-300)
+            if ngs.Norm(r_int) > 1e-10 * scale_r or abs(e - e_int) > 1e-10 * scale_e:
+                raise ValueError(
+                    f"SplitEnergyForm: the quadratic part is not F(x) + V(x - z)/p (shift): its "
+                    f"gradient and energy from K_0, K_1 and b differ from the integrated ones by "
+                    f"{ngs.Norm(r_int) / scale_r:.1e} and {abs(e - e_int) / scale_e:.1e} "
+                    f"(relative)")
+            self._shift_checked = True
+        return e
 
 
 def _same_key(a, b) -> bool:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import ngsolve as ngs
+import numpy as np
 
 
 def _is_zero(a) -> bool:
@@ -163,8 +164,14 @@ class MembraneKinematics:
 
     @staticmethod
     def right_cauchy_green(F) -> Sym3:
-        C2 = F.trans * F
-        c11, c12, c22 = C2[0, 0], C2[0, 1], C2[1, 1]
+        """``C = diag(F^T F, 1/det(F^T F))`` of a 2x2 CoefficientFunction, or of a numpy stack
+        of 2x2 matrices (shape ``(..., 2, 2)``: one tensor per entry)."""
+        if isinstance(F, np.ndarray):
+            C2 = np.swapaxes(F, -1, -2) @ F
+            c11, c12, c22 = C2[..., 0, 0], C2[..., 0, 1], C2[..., 1, 1]
+        else:
+            C2 = F.trans * F
+            c11, c12, c22 = C2[0, 0], C2[0, 1], C2[1, 1]
         return Sym3(c11, c12, c22, 1.0 / (c11 * c22 - c12 * c12))
 
     @staticmethod
@@ -187,7 +194,6 @@ class MembraneKinematics:
     def stored_array(T: Sym3):
         """Numpy layout of the stored components: rows ``(t11, t12, t22)`` (the component-blocked
         vector of a VectorValued quadrature space, reshaped to ``(3, n)``)."""
-        import numpy as np
         return np.stack([np.broadcast_to(T.t11, np.shape(T.t22)), np.broadcast_to(
             T.t12, np.shape(T.t22)), T.t22])
 

@@ -148,7 +148,7 @@ def sequence_limit(h, q) -> dict:
 MIN_ASPECT_SPREAD = 1.25
 
 
-def linear_limit(h_across, h_along, q) -> dict:
+def linear_limit(h_across, h_along, q, leave_one_out: bool = True) -> dict:
     """Mesh limit of runs on rectangular cells ``h_across x h_along`` from the least-squares
     fit ``q = q0 + A h_across + B h_along`` (first order in each size).
 
@@ -157,8 +157,10 @@ def linear_limit(h_across, h_along, q) -> dict:
     shrink.  Returns ``limit`` (``q0``), ``A``, ``B``, ``residuals`` (measured minus fitted),
     ``max_residual`` and, from four runs on, ``loo_limits``: the limit with each run left out in
     turn (``None`` where the rest do not determine it), whose range shows how much the limit
-    rests on any one run.  Raises ``ValueError`` for fewer than three runs or sizes that do not
-    determine the three coefficients: all cells of about one aspect ratio (within a factor
+    rests on any one run (``leave_one_out = False``: not computed; the refits compute none
+    of their own, so a fit of n runs costs n + 1 least-squares solves, not n!).  Raises
+    ``ValueError`` for fewer than three runs or sizes that do not determine the three
+    coefficients: all cells of about one aspect ratio (within a factor
     :data:`MIN_ASPECT_SPREAD`: the "squares" of a structured band are not exactly square, and
     a plane through near-squares would separate ``A`` from ``B`` on their few per cent of
     aspect difference, i.e. on noise)."""
@@ -177,12 +179,13 @@ def linear_limit(h_across, h_along, q) -> dict:
     res = q - m @ np.array([q0, A, B])
     out = {"limit": float(q0), "A": float(A), "B": float(B),
            "residuals": [float(r) for r in res], "max_residual": float(np.abs(res).max())}
-    if len(q) >= 4:
+    if leave_one_out and len(q) >= 4:
         loo = []
         for k in range(len(q)):
             keep = np.arange(len(q)) != k
             try:
-                loo.append(linear_limit(hx[keep], hy[keep], q[keep])["limit"])
+                loo.append(linear_limit(hx[keep], hy[keep], q[keep],
+                                        leave_one_out=False)["limit"])
             except ValueError:
                 loo.append(None)
         out["loo_limits"] = loo

@@ -35,6 +35,7 @@ import ngsolve as ngs
 
 from . import energies
 from .forms import SplitEnergyForm
+from .kinematics import Sym3
 from .params import Discretisation, Material, Solver
 from .solvers import (COUPLED_WORK, DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton,
                       SolverError, Timers, _csr, primal_dual_active_set)
@@ -74,6 +75,12 @@ def _edge_determinants(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     coordinates ``x`` (twice the signed areas)."""
     e1, e2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
     return e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+
+
+def _edge_matrices(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """``[x1 - x0, x2 - x0]`` (edge vectors as columns) of the triangles ``tri``, shape
+    ``(n, 2, 2)``."""
+    return np.stack([x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]], axis=2)
 
 
 class PhaseFieldModel:
@@ -140,6 +147,8 @@ class PhaseFieldModel:
         self._detF = ngs.GridFunction(self.cv.scalar_space)
         self._ut = ngs.GridFunction(self.V)
         self._p1_edges = self._p1_jacobian_data()
+        self._ref_edges_inv = None      # [X1 - X0, X2 - X0]^-1 per triangle (_point_strain)
+        self._numpy_cv = None           # points stored by triangle: unchecked, yes, no
         self._rd = self.d.vec.CreateVector()
         self.d_prev = self.d_prev_gf.vec             # d_(n-1): predictor, BDF2
         self.u_start = self.u.vec.CreateVector()
@@ -288,7 +297,8 @@ class PhaseFieldModel:
                                                           self.dt_eff))
             return SplitEnergyForm(self.X, self._compile(stored), self._compile(damage),
                                    self.dx, hessian_key=self.dt_eff.Get,
-                                   data_key=self._damage_data, affine_in=self.dt_eff)
+                                   data_key=self._damage_data, affine_in=self.dt_eff,
+                                   shift=self._damage_shift)
         return self._cached(("coupled", neq), build)
 
     def _damage_data(self):
@@ -296,9 +306,20 @@ class PhaseFieldModel:
         ``dt/alpha`` and the target ``d*`` (:class:`~ngvpf.forms.SplitEnergyForm`)."""
         return (self.dt_eff.Get(), self.d_star.vec.FV().NumPy())
 
+    def _damage_shift(self):
+        """``(0, d*)`` on the compound space: the damage viscosity of the coupled functional is
+        ``3 chi/(4 dt_eff) |d - d*|^2`` (the ``shift`` of :class:`~ngvpf.forms.SplitEnergyForm`)."""
+        z = self._shift_vec
+        if z is None:
+            z = self._shift_vec = self.x.vec.CreateVector()
+            z[:] = 0.0
+        z.FV().NumPy()[self.V.ndof:] = self.d_star.vec.FV().NumPy()
+        return z
+
     def _build_coupled(self):
         self.X = ngs.FESpace([self.V, self.D])
         self.x = ngs.GridFunction(self.X)
+        self._shift_vec = None
         self._xt = ngs.GridFunction(self.X)
         free = np.array(list(self.X.FreeDofs()), dtype=bool)
         self._coupled = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
@@ -552,9 +573,48 @@ class PhaseFieldModel:
                                                        self.solver.rk_safety)
             self.timers.cv_update += time.perf_counter() - t0
             return
+        C = None if mode == "frozen" else self._point_strain()
+        if C is not None:
+            self.cv.update_arrays(C, mode)
+            return
         cf = None if mode == "frozen" else self._cached(
             ("cv_update", mode), lambda: self._compile(self.cv.update_cf(self.strain()[1], mode)))
         self.cv.update(None, mode, cf=cf)
+
+    def _points_by_triangle(self, tri, X) -> bool:
+        """Whether the viscous strain's points are stored triangle by triangle, ``npts`` per
+        triangle in the order of ``tri`` (what :meth:`_point_strain` assumes): the interpolated
+        coordinates of every point lie in its triangle."""
+        npts, rest = divmod(self.cv.scalar_space.ndof, len(tri))
+        if rest or self.mesh.dim != 2:
+            return False
+        xy = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 2))
+        xy.Interpolate(ngs.CoefficientFunction((ngs.x, ngs.y)))
+        p = xy.vec.FV().NumPy().reshape(2, -1).T.reshape(len(tri), npts, 2)
+        lam = np.einsum("eij,epj->epi", np.linalg.inv(_edge_matrices(X, tri)),
+                        p - X[tri[:, 0]][:, None, :])
+        return bool(np.all(lam >= -1e-9) and np.all(lam.sum(axis=2) <= 1.0 + 1e-9))
+
+    def _point_strain(self):
+        """``C`` at the viscous strain's points as a :class:`Sym3` of numpy arrays, for P1
+        membranes (``F`` is constant in a triangle: ``[x1 - x0, x2 - x0] [X1 - X0, X2 - X0]^-1``
+        from the vertex positions, repeated at the triangle's points); ``None`` otherwise.
+        On the default cutting mesh the viscous update takes 8 ms this way, one thread or two:
+        as long as the interpolation of the real-compiled update expression on two threads
+        (9 ms), without compiling that expression (6 s at the first viscous step)."""
+        if self._p1_edges is None:
+            return None
+        tri, X, _ = self._p1_edges
+        if self._numpy_cv is None:
+            self._numpy_cv = self._points_by_triangle(tri, X)
+            self._ref_edges_inv = np.linalg.inv(_edge_matrices(X, tri))
+        if not self._numpy_cv:
+            return None
+        npts = self.cv.scalar_space.ndof // len(tri)
+        u = self.u.vec.FV().NumPy()
+        x = X + np.stack([u[: len(X)], u[len(X): 2 * len(X)]], axis=1)
+        Ce = self.kin.right_cauchy_green(_edge_matrices(x, tri) @ self._ref_edges_inv)
+        return Sym3(*(np.repeat(c, npts) for c in (Ce.t11, Ce.t12, Ce.t22, Ce.t33)))
 
     def _finish_step(self, info: StepInfo, lower) -> StepInfo:
         if not (self._explicit_cv and self._cv_mode == "evolve"):

@@ -303,6 +303,13 @@ class ProjectedNewton:
     benchmark.  The viscous steps contract by 1e-3 to 4e-3 per full step (not
     quadratically: the tip), just short of the old entry.
 
+    A full step whose predicted decrease is below ``quadratic_below`` (1e-6) times
+    ``max(|E|, 1)`` is taken without comparing energies (the quadratic regime: an energy
+    integration would confirm a decrease of at most 5e-7 |E|); it must still be admissible,
+    and the next iteration's decrement checks it.  Raised from 1e-8 at stop 25: with the
+    cutting tolerance moved from 1e-10 to 1e-9 at the same time, 5 % off the viscous step
+    (default band, a = 10 -> 45, one thread), the crack history the same to 4.5e-5.
+
     From the second iteration on, the active set of the step's quadratic model starts from
     the previous iteration's final one (``qp_warm``; off: from the bounds the point sits on),
     which is right or nearly so near the solution: on the viscous band h 0.125 it saves one
@@ -343,6 +350,9 @@ class ProjectedNewton:
         self.chord_entry = 1e-2
         self.chord_rate = 0.3
         self.chords = 0
+        # below this decrement (relative to max(|E|, 1)) the full step is taken without the
+        # energy comparison (the quadratic regime; see the class docstring)
+        self.quadratic_below = 1e-6
         # leave points of negative curvature along -p instead of raising (set per solve by
         # the caller, see the class docstring)
         self.negative_curvature = False
@@ -571,7 +581,7 @@ class ProjectedNewton:
             t0 = time.perf_counter()
             # in the quadratic regime the full step is taken without the energy comparison
             # (never along a direction of negative curvature: no quadratic model holds there)
-            quadratic = dec <= 1e-8 * max(abs(energy), 1.0) and not flipped
+            quadratic = dec <= self.quadratic_below * max(abs(energy), 1.0) and not flipped
             for _ in range(self.max_halvings):
                 trial.data = x + step * sv
                 self._project(trial, lower, upper)

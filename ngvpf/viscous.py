@@ -295,6 +295,22 @@ class ViscousStrain:
             return
         self.gf.Interpolate(self.update_cf(C, mode) if cf is None else cf)
 
+    def update_arrays(self, C: Sym3, mode: str):
+        """:meth:`update` from ``C`` as a :class:`Sym3` of numpy arrays, one value per point in
+        the layout of the space: the same formulas on the stored point values instead of an
+        interpolation of :meth:`update_cf`."""
+        if mode == "frozen":
+            self.restore()
+            return
+        if mode == "relaxed":
+            T = C
+        elif mode == "evolve":
+            base, hq = self._base_arrays()
+            T = energies.viscous_update(self._t(base), C, hq)
+        else:
+            raise ValueError(f"no update for viscous mode {mode!r}")
+        self._arrays(self.gf)[...] = self.kin.stored_array(T)
+
     def set_to(self, C: Sym3):
         """``Cv = C`` (relaxed state, e.g. after a quasi-static pre-stretch), also as ``Cv_n``."""
         self.gf.Interpolate(self.kin.stored_components(C))

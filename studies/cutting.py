@@ -64,11 +64,13 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, ord
     load = dict(lambda_pre=lambda_pre)
     # converged step control: BDF2 with at most ~0.1 change of d per step (tested: 0.25 % from
     # the dt -> 0 limit in the crack growth time; backward Euler needs 40x more steps for that).
-    # The coupled Newton stops at a squared decrement of 1e-10 |E|: against 1e-14 the crack
-    # history is the same to 1.5e-5 (band h 0.25, both cases; viscous h 0.125) with 11-17 %
-    # fewer Newton iterations per step (bench/PERFORMANCE.md, "Stop 19")
+    # The coupled Newton stops at a squared decrement of 1e-8 |E|.  Against 1e-10 (stops 19-24)
+    # the time to reach a crack length moves by at most 2.6e-4 (elastic) and 2.8e-4 (viscous)
+    # relative over a = 10 -> 45, about a tenth of the step's error of 0.25 %, and the steady
+    # speeds of the full runs by 2e-5 and 9e-5; 1e-10 had moved it by 1.5e-5 against 1e-14
+    # (bench/PERFORMANCE.md, "Stop 19" and "Stop 25")
     solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
-                  dd_target=0.1, dd_max=0.2, newton_tol=1e-10)
+                  dd_target=0.1, dd_max=0.2, newton_tol=1e-8)
     if quick:
         load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")

@@ -10,18 +10,19 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
-def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, tol=None,
+def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, tol=1e-10,
               qp_warm=True):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
-    chords.  ``tol``: the coupled stopping tolerance instead of the cutting runs' one."""
+    chords.  ``tol``: the coupled stopping tolerance (1e-10, the cutting runs' until stop 24:
+    at their 1e-8 since stop 25 this step takes one or two iterations, too few to show what
+    the tests here measure)."""
     from cutting import cutting_config
     from ngvpf.problems.membrane import MembraneProblem
 
     cfg = cutting_config(tau=0.0, quick=True)
-    if tol is not None:
-        cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol))
+    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol))
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     m = p.model
     c = m._coupled
@@ -77,9 +78,9 @@ def test_chord_steps_save_assemblies_not_accuracy():
 def test_stopping_test_bounds_the_error_in_the_energy_norm():
     """The coupled solve stops when the squared Newton decrement ``r . K^-1 r`` at the iterate is
     below ``tol * max(|E|, 1)``; near the solution that is ``|x - x*|_K^2``.  Four steps solved
-    at tol 1e-8 and at 1e-16 (x* to round-off; the cutting runs' 1e-10 gives x* to round-off
-    on this coarse specimen, where Newton converges quadratically): the difference in the
-    energy norm of the Hessian at x* is within the bound (measured 0.89 of it; the factor 2
+    at tol 1e-8 (the cutting runs' since stop 25) and at 1e-16 (x* to round-off; 1e-10 gives
+    x* to round-off on this coarse specimen, where Newton converges quadratically): the
+    difference in the energy norm of the Hessian at x* is within the bound (measured 0.89 of it; the factor 2
     covers the higher-order terms of the decrement as an error estimate), and the looser test
     saves an iteration.  Fails if the stopping test measured something else (e.g. the
     decrement of the step taken, not at the point returned) or the tolerance were not passed

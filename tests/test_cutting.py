@@ -81,6 +81,9 @@ def test_linear_limit_separates_the_two_sizes():
     assert fit["max_residual"] < 1e-12
     # each three of the four determine the plane: leaving one out changes nothing here
     assert fit["loo_limits"] == pytest.approx([5.5] * 4, abs=1e-10)
+    # the refits do not leave out in turn themselves (a recursion of n! fits: 2 s in every
+    # cutting summary's band note, stop 25)
+    assert "loo_limits" not in linear_limit(hx, hy, q, leave_one_out=False)
     with pytest.raises(ValueError, match="do not determine"):
         linear_limit([0.25, 0.177, 0.125], [0.25, 0.177, 0.125], [4.6, 4.9, 5.0])
     with pytest.raises(ValueError, match="do not determine"):
@@ -229,10 +232,12 @@ def test_quick_cutting_regression():
     Newton's tolerance 1e-10 instead of 1e-14, which moved them by 9e-6 and 7e-6 relative,
     1/300 of the default step's error, at 1.03 instead of 1.51 iterations per step; and again
     with the chord steps entered at a contraction of 1e-2 instead of 1e-3, which moved them by
-    -1.2e-6 and -1.0e-6, 1/2000 of the step's error, at 1.01 iterations per step).  The
-    dt -> 0 limit of the time to reach a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025,
-    0.0125: 17.163, 17.173, 17.176; backward Euler extrapolates to 17.178); the default is
-    0.25 % early.
+    -1.2e-6 and -1.0e-6, 1/2000 of the step's error, at 1.01 iterations per step; and at stop
+    25 with the tolerance 1e-8 and full steps taken without the energy comparison below a
+    decrement of 1e-6 |E|, which moved them by -2.2e-4 and -1.8e-4, 1/12 of the step's error,
+    at 1.005 iterations per step).  The dt -> 0 limit of the time to reach a = 19 is 17.177
+    (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163, 17.173, 17.176; backward Euler
+    extrapolates to 17.178); the default is 0.27 % early.
     """
     import sys
     from pathlib import Path
@@ -245,9 +250,9 @@ def test_quick_cutting_regression():
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
     # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(14.351044, rel=1e-6)
-    assert t19 == pytest.approx(17.134036, rel=1e-6)
-    # physics: within 0.5 % of the dt -> 0 limit (measured 0.25 %)
+    assert t15 == pytest.approx(14.347913, rel=1e-6)
+    assert t19 == pytest.approx(17.130892, rel=1e-6)
+    # physics: within 0.5 % of the dt -> 0 limit (measured 0.27 %)
     assert t19 == pytest.approx(17.177, rel=5e-3)
     # the stored energy released per unit crack advance over a in [10, 19] is the tearing energy
     # of eq. (25) for this half width (22.5) within 2 % (measured 1.3 % low: the crack is still

@@ -13,7 +13,7 @@ from ngvpf.kinematics import MembraneKinematics
 RTOL = 1e-12
 
 
-def _setup(mesh, expanded=False, affine=False, power=1):
+def _setup(mesh, expanded=False, affine=False, power=1, shift=None):
     X = ngs.FESpace([ngs.VectorH1(mesh, order=1, dirichlet="left"), ngs.H1(mesh, order=1)])
     (ut, dt_) = X.TrialFunction()
     kin = MembraneKinematics
@@ -29,8 +29,15 @@ def _setup(mesh, expanded=False, affine=False, power=1):
     whole = ngs.BilinearForm(X, symmetric=True)
     whole += ngs.Variation((stored + damage).Compile() * ngs.dx)
     key = (lambda: (step.Get(), dstar.vec.FV().NumPy())) if expanded else None
+    n_u = X.components[0].ndof
+
+    def z():                                     # (0, d*), or (0, d* + offset): a wrong one
+        out = ngs.GridFunction(X).vec
+        out.FV().NumPy()[n_u:] = dstar.vec.FV().NumPy() + (0.0 if shift == "right" else 0.1)
+        return out
     split = SplitEnergyForm(X, stored.Compile(), damage.Compile(), ngs.dx, step.Get,
-                            data_key=key, affine_in=step if affine else None)
+                            data_key=key, affine_in=step if affine else None,
+                            shift=z if shift else None)
     split.dstar = dstar
     x = ngs.GridFunction(X)
     x.components[0].Set((0.2 * ngs.x * ngs.y, 0.1 * ngs.x))
@@ -142,3 +149,46 @@ def test_expanded_quadratic_part_equals_the_single_variation(square_mesh):
     split.dstar.vec.FV().NumPy()[:] += 0.2
     _compare(whole, split, x)
     assert integrations["n"] == 3
+
+
+def test_shifted_quadratic_part_needs_no_integration(square_mesh):
+    """shift: the quadratic part as F(x) + V(x - d*)/dt, expanded at every new step and d* by
+    matrix-vector products (K_0, K_1 and F's linear part integrated once): the same energy,
+    gradient and Hessian as the single variation, after changes of dt and of d*, with no
+    integration of the quadratic part after the first expansion (which is checked)."""
+    whole, split, x, step = _setup(square_mesh, expanded=True, affine=True, shift="right")
+    _compare(whole, split, x)
+    integrations = []
+
+    class Counting:                              # integrations of the quadratic part
+        def __init__(self, form):
+            self.form = form
+
+        def __getattr__(self, name):
+            return getattr(self.form, name)
+
+        def Apply(self, *args):  # noqa: N802
+            integrations.append("Apply")
+            return self.form.Apply(*args)
+
+        def Energy(self, *args):  # noqa: N802
+            integrations.append("Energy")
+            return self.form.Energy(*args)
+
+    split.quadratic = Counting(split.quadratic)
+    for dt, dd in ((0.01, 0.2), (1e-4, -0.1), (0.3, 0.05)):
+        step.Set(dt)
+        split.dstar.vec.FV().NumPy()[:] += dd
+        x.FV().NumPy()[:] *= 0.9
+        _compare(whole, split, x)
+    assert not integrations
+
+
+def test_a_wrong_shift_is_refused(square_mesh):
+    """A shift that is not the quadratic part's centre: the first expansion's check says so."""
+    _, split, x, step = _setup(square_mesh, expanded=True, affine=True, shift="wrong")
+    with pytest.raises(ValueError, match="not F\\(x\\) \\+ V\\(x - z\\)/p"):
+        split.Energy(x)
+    with pytest.raises(ValueError, match="shift needs affine_in"):
+        SplitEnergyForm(split.nonlinear.space, ngs.CoefficientFunction(0.0),
+                        ngs.CoefficientFunction(0.0), ngs.dx, step.Get, shift=lambda: None)

@@ -214,3 +214,34 @@ def test_bdf2_order_of_accuracy_bar_and_membrane():
                                               lambda c: (c.t11, c.t12, c.t22))) - ref))
             for dt in dts]
     assert fitted_order(errs, dts) == pytest.approx(2.0, abs=0.1)
+
+
+def test_numpy_update_equals_the_interpolated_one(square_mesh):
+    """P1 membranes update Cv from the vertex positions in numpy (F is constant in a
+    triangle); it is the interpolation of the update expression to round-off, relaxed and
+    evolving (BDF2 base, h per point), after a check that the points are stored triangle by
+    triangle (which a reordered triangle list fails)."""
+    from ngvpf.model import PhaseFieldModel
+    from ngvpf.params import Discretisation, Material, Solver
+    m = PhaseFieldModel(square_mesh, MembraneKinematics, Material(beta=5.0, chi=15.0, tau=1.0),
+                        Discretisation(order_u=1), Solver(time_scheme="bdf2"),
+                        u_dirichlet={})
+    m.u.Set((0.3 * ngs.x * ngs.y, -0.2 * ngs.x + 0.1 * ngs.y * ngs.y))
+    # a non-uniform Cv_n and Cv_n-1, so that the BDF2 base differs from point to point
+    m.cv.gf_n.Interpolate(ngs.CoefficientFunction((1 + 0.2 * ngs.x, 0.05 * ngs.y,
+                                                   1 / (1 + 0.2 * ngs.x))))
+    m.cv.gf_prev.Interpolate(ngs.CoefficientFunction((1.0, 0.02 * ngs.x, 1.0)))
+    m.set_viscous_mode("evolve", 0.3)
+    m.prepare_step(0.3, 0.2)
+    assert m.cv.bdf2_fallback == 0 and np.ptp(m.cv._base_arrays()[1]) > 1e-3
+    for mode in ("evolve", "relaxed"):
+        C = m._point_strain()
+        assert m._numpy_cv is True
+        m.cv.update_arrays(C, mode)
+        mine = m.cv.gf.vec.FV().NumPy().copy()
+        m.cv.update(m.strain()[1], mode)
+        ref = m.cv.gf.vec.FV().NumPy()
+        assert np.ptp(ref) > 0.1                     # a non-trivial field
+        assert np.max(np.abs(mine - ref)) < 1e-13 * np.max(np.abs(ref))
+    tri, X, _ = m._p1_edges
+    assert not m._points_by_triangle(tri[::-1], X)
