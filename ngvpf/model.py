@@ -308,7 +308,8 @@ class PhaseFieldModel:
 
     def _damage_shift(self):
         """``(0, d*)`` on the compound space: the damage viscosity of the coupled functional is
-        ``3 chi/(4 dt_eff) |d - d*|^2`` (the ``shift`` of :class:`~ngvpf.forms.SplitEnergyForm`)."""
+        ``3 chi/(4 dt_eff) |d - d*|^2`` (the ``shift`` of
+        :class:`~ngvpf.forms.SplitEnergyForm`)."""
         z = self._shift_vec
         if z is None:
             z = self._shift_vec = self.x.vec.CreateVector()
@@ -586,7 +587,7 @@ class PhaseFieldModel:
         triangle in the order of ``tri`` (what :meth:`_point_strain` assumes): the interpolated
         coordinates of every point lie in its triangle."""
         npts, rest = divmod(self.cv.scalar_space.ndof, len(tri))
-        if rest or self.mesh.dim != 2:
+        if rest:
             return False
         xy = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 2))
         xy.Interpolate(ngs.CoefficientFunction((ngs.x, ngs.y)))

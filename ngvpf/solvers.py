@@ -502,10 +502,10 @@ class ProjectedNewton:
     def _chord(self, x, r, inv, active, dec, energy, lower, upper):
         """Chord steps ``x <- P(x - K0^-1 r)`` with the last factorisation ``K0``, taken instead
         of a new assembly and factorisation once Newton contracts fast (a full step cut the
-        decrement by ``chord_entry``): each costs a gradient and a solve.  Returns the decrement once it
-        is below the tolerance, or ``None`` (``x`` and ``r`` at the last accepted chord point)
-        when a step does not shrink it by ``chord_rate``, changes the active set or is not
-        admissible; Newton then continues from there."""
+        decrement by ``chord_entry``): each costs a gradient and a solve.  Returns the
+        decrement once it is below the tolerance, or ``None`` (``x`` and ``r`` at the last
+        accepted chord point) when a step does not shrink it by ``chord_rate``, changes the
+        active set or is not admissible; Newton then continues from there."""
         trial, w = self.trial, self._Ks
         sl = slice(self.offset, self.offset + self.n_d)
         fd = self.free[sl]

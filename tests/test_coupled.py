@@ -80,9 +80,9 @@ def test_stopping_test_bounds_the_error_in_the_energy_norm():
     below ``tol * max(|E|, 1)``; near the solution that is ``|x - x*|_K^2``.  Four steps solved
     at tol 1e-8 (the cutting runs' since stop 25) and at 1e-16 (x* to round-off; 1e-10 gives
     x* to round-off on this coarse specimen, where Newton converges quadratically): the
-    difference in the energy norm of the Hessian at x* is within the bound (measured 0.89 of it; the factor 2
-    covers the higher-order terms of the decrement as an error estimate), and the looser test
-    saves an iteration.  Fails if the stopping test measured something else (e.g. the
+    difference in the energy norm of the Hessian at x* is within the bound (measured 0.89 of
+    it; the factor 2 covers the higher-order terms of the decrement as an error estimate), and
+    the looser test saves an iteration.  Fails if the stopping test measured something else (e.g. the
     decrement of the step taken, not at the point returned) or the tolerance were not passed
     on."""
     m1, c1, i1 = _one_step(0, steps=4, tol=1e-8)
