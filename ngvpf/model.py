@@ -600,9 +600,10 @@ class PhaseFieldModel:
         """``C`` at the viscous strain's points as a :class:`Sym3` of numpy arrays, for P1
         membranes (``F`` is constant in a triangle: ``[x1 - x0, x2 - x0] [X1 - X0, X2 - X0]^-1``
         from the vertex positions, repeated at the triangle's points); ``None`` otherwise.
-        On the default cutting mesh the viscous update takes 8 ms this way, one thread or two:
-        as long as the interpolation of the real-compiled update expression on two threads
-        (9 ms), without compiling that expression (6 s at the first viscous step)."""
+        On the default cutting mesh the viscous update takes 6 ms per step this way against
+        9 ms for the interpolation of the real-compiled update expression (medians of the
+        two-thread benchmark), and that expression is never compiled (6 s at the first
+        viscous step)."""
         if self._p1_edges is None:
             return None
         tri, X, _ = self._p1_edges
