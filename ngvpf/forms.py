@@ -188,6 +188,8 @@ class SplitEnergyForm:
         self._m0, self._m1 = self.quadratic.mat.CreateMatrix(), self.quadratic.mat.CreateMatrix()
         self._m0.AsVector().data = self._k0
         self._m1.AsVector().data = self._k1
+        # the vectors of K_0 and K_1 are the matrices' values from here on (not a second copy)
+        self._k0, self._k1 = self._m0.AsVector(), self._m1.AsVector()
         zero, self._b = x.CreateVector(), x.CreateVector()
         zero[:] = 0.0
         try:
