@@ -151,7 +151,8 @@ def step_figures(history, window=STEP_WINDOW):
     """Cost figures of the propagation steps of ``history`` whose tip lies in ``window``.
 
     Returns the number of steps, the median wall time per step (and of its assembly and
-    factorisation/solve parts), the mean Newton iterations per step, the wall time per
+    factorisation/solve parts), the mean wall time per step, the mean Newton iterations per
+    step, the wall time per
     iteration, sum(t_wall) / sum(newton), the wall time per unit crack advance ``t_per_a_s``
     and the means of :data:`WORK_COLUMNS` present in the history.  Raises ``ValueError``
     with fewer than :data:`MIN_WINDOW_STEPS` such steps (the run did not reach the window, or
@@ -165,6 +166,10 @@ def step_figures(history, window=STEP_WINDOW):
            for k in ("t_wall", "newton", "t_assembly", "t_factorisation")}
     return {"window_steps": len(rows),
             "t_step_s": float(np.median(col["t_wall"])),
+            # the mean step is newton_per_step * t_per_newton_s exactly, so its fitted
+            # exponent is the sum of theirs; the median's is not (it is robust to the odd
+            # slow step, and the target is read from it)
+            "t_step_mean_s": float(col["t_wall"].mean()),
             "t_step_assembly_s": float(np.median(col["t_assembly"])),
             "t_step_factorisation_s": float(np.median(col["t_factorisation"])),
             "newton_per_step": float(col["newton"].mean()),
@@ -205,7 +210,8 @@ def step_exponents(rows):
     """Fitted exponents against dofs of the per-step figures of ``rows`` (one case)."""
     n = np.array([r["dofs"] for r in rows], dtype=float)
     return {k: fit_slope(n, [r[k] for r in rows])
-            for k in ("t_step_s", "newton_per_step", "t_per_newton_s", "t_per_a_s")}
+            for k in ("t_step_s", "t_step_mean_s", "newton_per_step", "t_per_newton_s",
+                      "t_per_a_s")}
 
 
 def band_sizes(text: str) -> list[float]:
@@ -241,7 +247,8 @@ def main_steps(a):
                   + ("  (reused)" if row["reused"] else ""), flush=True)
         slopes = step_exponents(rows)
         cases[f"{tau:g}"] = {"tau": tau, "rows": rows, "exponents": slopes}
-        print(f"tau {tau:g}: fitted exponents (~ dofs^p): per step {slopes['t_step_s']:.2f}, "
+        print(f"tau {tau:g}: fitted exponents (~ dofs^p): per step {slopes['t_step_s']:.2f} "
+              f"(median; mean {slopes['t_step_mean_s']:.2f}), "
               f"Newton per step {slopes['newton_per_step']:.2f}, per iteration "
               f"{slopes['t_per_newton_s']:.2f}, per unit of crack {slopes['t_per_a_s']:.2f}; "
               f"target: per step <= 1.2", flush=True)
