@@ -151,6 +151,7 @@ class PhaseFieldModel:
         self._numpy_cv = None           # points stored by triangle: unchecked, yes, no
         self._rd = self.d.vec.CreateVector()
         self.d_prev = self.d_prev_gf.vec             # d_(n-1): predictor, BDF2
+        self._d_prev2 = np.zeros(self.D.ndof)        # d_(n-2): quadratic predictor
         self.u_start = self.u.vec.CreateVector()
         self.d_start = self.d.vec.CreateVector()
         self._upper = np.ones(self.D.ndof)
@@ -582,18 +583,18 @@ class PhaseFieldModel:
             ("cv_update", mode), lambda: self._compile(self.cv.update_cf(self.strain()[1], mode)))
         self.cv.update(None, mode, cf=cf)
 
-    def _points_by_triangle(self, tri, X) -> bool:
+    def _points_by_triangle(self, tri, X, edges_inv) -> bool:
         """Whether the viscous strain's points are stored triangle by triangle, ``npts`` per
         triangle in the order of ``tri`` (what :meth:`_point_strain` assumes): the interpolated
-        coordinates of every point lie in its triangle."""
+        coordinates of every point lie in its triangle.  ``edges_inv``: the inverses of the
+        triangles' reference edge matrices (:func:`_edge_matrices` of ``X``)."""
         npts, rest = divmod(self.cv.scalar_space.ndof, len(tri))
         if rest:
             return False
         xy = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 2))
         xy.Interpolate(ngs.CoefficientFunction((ngs.x, ngs.y)))
         p = xy.vec.FV().NumPy().reshape(2, -1).T.reshape(len(tri), npts, 2)
-        lam = np.einsum("eij,epj->epi", np.linalg.inv(_edge_matrices(X, tri)),
-                        p - X[tri[:, 0]][:, None, :])
+        lam = np.einsum("eij,epj->epi", edges_inv, p - X[tri[:, 0]][:, None, :])
         return bool(np.all(lam >= -1e-9) and np.all(lam.sum(axis=2) <= 1.0 + 1e-9))
 
     def _point_strain(self):
@@ -608,8 +609,8 @@ class PhaseFieldModel:
             return None
         tri, X, _ = self._p1_edges
         if self._numpy_cv is None:
-            self._numpy_cv = self._points_by_triangle(tri, X)
             self._ref_edges_inv = np.linalg.inv(_edge_matrices(X, tri))
+            self._numpy_cv = self._points_by_triangle(tri, X, self._ref_edges_inv)
         if not self._numpy_cv:
             return None
         npts = self.cv.scalar_space.ndof // len(tri)
@@ -632,19 +633,33 @@ class PhaseFieldModel:
     # -- state bookkeeping -------------------------------------------------------------------
     def accept(self):
         self.u_n.vec.data = self.u.vec
+        self._d_prev2[:] = self.d_prev.FV().NumPy()
         self.d_prev.data = self.d_n.vec
         self.d_n.vec.data = self.d.vec
         self.cv.accept()
         self._rates_n = self._rates_new
 
-    def predict_damage(self, theta: float, d_max: float = 1.0):
+    def predict_damage(self, theta: float, d_max: float = 1.0, rho: float | None = None):
         """Start the step from ``d_n + theta (d_n - d_(n-1))`` within ``[d_n, max(d_n, d_max)]``
         (free dofs): with ``d_max < 1`` the extrapolation does not break a node that is not
-        broken yet; ``d_max = 0`` leaves ``d = d_n``."""
+        broken yet; ``d_max = 0`` leaves ``d = d_n``.
+
+        With ``rho = (t_(n-1) - t_(n-2)) / (t_n - t_(n-1))`` the extrapolation is the
+        quadratic through ``d_(n-2)``, ``d_(n-1)``, ``d_n`` (Newton's form, time in units of
+        the last step, ``theta`` ahead of ``t_n``)::
+
+            d_n + theta D1 + theta (theta + 1) D2,
+            D1 = d_n - d_(n-1),  D2 = (D1 - (d_(n-1) - d_(n-2)) / rho) / (1 + rho),
+
+        within the same bounds."""
         dn = self.d_n.vec.FV().NumPy()
         d = self.d.vec.FV().NumPy()
-        guess = np.clip(dn + theta * (dn - self.d_prev.FV().NumPy()), dn,
-                        np.maximum(dn, min(d_max, 1.0)))
+        d1 = self.d_prev.FV().NumPy()
+        D1 = dn - d1
+        guess = dn + theta * D1
+        if rho is not None:
+            guess += (theta * (theta + 1.0) / (1.0 + rho)) * (D1 - (d1 - self._d_prev2) / rho)
+        guess = np.clip(guess, dn, np.maximum(dn, min(d_max, 1.0)))
         d[self.free_d] = guess[self.free_d]
 
     def restore(self):
@@ -659,7 +674,7 @@ class PhaseFieldModel:
         """Copies of the accepted state (for checkpoints)."""
         return {"u": self.u_n.vec.FV().NumPy().copy(), "d": self.d_n.vec.FV().NumPy().copy(),
                 "cv": self.cv.gf_n.vec.FV().NumPy().copy(),
-                "d_prev": self.d_prev.FV().NumPy().copy(),
+                "d_prev": self.d_prev.FV().NumPy().copy(), "d_prev2": self._d_prev2.copy(),
                 "cv_prev": self.cv.gf_prev.vec.FV().NumPy().copy(),
                 "rates": self._rates_n, "mode": self.mode}
 
@@ -672,6 +687,11 @@ class PhaseFieldModel:
                     raise ValueError(f"checkpoint field {key!r} has {len(f[key])} values, "
                                      f"the space {len(v)}")
                 v.FV().NumPy()[:] = f[key]
+        # a checkpoint from before the quadratic predictor: d_(n-2) on the line through
+        # d_(n-1) and d_n at equal steps (the runner takes the step before as the last one),
+        # so that the first extrapolation after the resume is the linear one
+        self._d_prev2[:] = (f["d_prev2"] if "d_prev2" in f
+                            else 2.0 * np.asarray(f["d_prev"]) - np.asarray(f["d"]))
         self._rates_n = tuple(f["rates"])
         self.set_viscous_mode(f["mode"])
 

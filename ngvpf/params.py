@@ -337,6 +337,14 @@ class Solver(_Params):
         displacement the residual stiffness alone would then hold); ``0``: each step starts
         from ``d = d_n``, only ``u`` extrapolated.  Measured on the cutting runs
         (``bench/PERFORMANCE.md``, stop 21): neither 0 nor 0.99 is cheaper on every band.
+    predictor_d_order : int
+        With ``predictor``: the order of ``d``'s extrapolation, 1 (linear, through ``d_n`` and
+        ``d_(n-1)``) or 2 (quadratic, through ``d_n``, ``d_(n-1)`` and ``d_(n-2)``, from the
+        phase's third step on); within the same bounds.  ``u`` is extrapolated linearly
+        either way.  At a node the crack tip passes, ``d`` rises from 0 to 1 along an
+        S-shaped curve that a straight line misses most where it bends; with order 2 the
+        viscous cutting run (default band, a = 10 -> 45) takes 1.27 instead of 1.75 Newton
+        iterations per step (``bench/PERFORMANCE.md``, stop 26).
     scheme : str
         ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
         ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
@@ -382,6 +390,7 @@ class Solver(_Params):
     time_scheme: str = "euler"
     predictor: bool = True
     predictor_d_max: float = 1.0
+    predictor_d_order: int = 1
     scheme: str = "staggered"
     viscous_scheme: str = "implicit"
     cv_tol: float = 1e-6
@@ -396,6 +405,8 @@ class Solver(_Params):
         _set(self, "predictor", check_bool(o, "predictor", self.predictor))
         _set(self, "predictor_d_max", check_real(o, "predictor_d_max", self.predictor_d_max,
                                                  0.0, 1.0))
+        _set(self, "predictor_d_order", check_int(o, "predictor_d_order",
+                                                  self.predictor_d_order, 1, 2))
         check_choice(o, "compile", self.compile, {"none", "fast", "real"})
         check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
         if self.viscous_scheme == "rk5" and self.scheme != "staggered":

@@ -121,7 +121,8 @@ class Run:
             "phase_index": self.phase_index,
             "phase_started": self.phase_started,
             "stepper": {"t": st.t, "step": st.step, "dt_next": st.dt_next, "R": st.R,
-                        "dt_prev": st.dt_prev, "phase_steps": st.phase_steps,
+                        "dt_prev": st.dt_prev, "dt_prev2": st.dt_prev2,
+                        "phase_steps": st.phase_steps,
                         "ledger": st.ledger.state(), "history": st.history},
             "problem": prob.state(),
             "case": self.case.state() if hasattr(self.case, "state") else None,
@@ -163,6 +164,8 @@ class Run:
             s = state["stepper"]
             st.t, st.step, st.dt_next, st.R = s["t"], s["step"], s["dt_next"], s["R"]
             st.dt_prev, st.phase_steps = s["dt_prev"], s["phase_steps"]
+            # (a checkpoint from before the quadratic predictor of d: see set_field_arrays)
+            st.dt_prev2 = s.get("dt_prev2", st.dt_prev)
             for k, v in s["ledger"].items():
                 setattr(st.ledger, k, v)
             st.history = list(s["history"])

@@ -303,12 +303,24 @@ class ProjectedNewton:
     benchmark.  The viscous steps contract by 1e-3 to 4e-3 per full step (not
     quadratically: the tip), just short of the old entry.
 
-    A full step whose predicted decrease is below ``quadratic_below`` (1e-6) times
+    A full step whose predicted decrease is below ``quadratic_below`` (1e-8) times
     ``max(|E|, 1)`` is taken without comparing energies (the quadratic regime: an energy
-    integration would confirm a decrease of at most 5e-7 |E|); it must still be admissible,
-    and the next iteration's decrement checks it.  Raised from 1e-8 at stop 25: with the
-    cutting tolerance moved from 1e-10 to 1e-9 at the same time, 5 % off the viscous step
-    (default band, a = 10 -> 45, one thread), the crack history the same to 4.5e-5.
+    integration would confirm a decrease of at most 5e-9 |E|); it must still be admissible,
+    and the next iteration's decrement checks it.  At the cutting runs' tolerance 1e-8 the
+    regime decided little on the default band: 1e-6 and 1e-8 gave the same iterates there
+    (a = 10 -> 45, both cases, stop 26, before the last correction below).  On finer bands 1e-6 costs iterations (elastic,
+    structured 0.177 x 0.109, a in [25, 31]: 2.92 Newton per step against 2.16 at 1e-8).
+
+    At convergence, the step already computed at the accepted point (the Newton step of an
+    iteration whose start passes the test, or ``-K0^-1 r`` after a step or chord step) is
+    taken as well, if it is in the quadratic regime and admissible
+    (:meth:`_last_correction`): a vector update that leaves the solution a step closer to the
+    exact one.  Without it, a start point good enough to pass the test at once was the
+    solution, and with a good predictor such points erred to the same side step after step:
+    on two steps of the reduced cutting specimen at tolerance 1e-8, the squared energy-norm
+    distance from the 1e-14 solution is 9e-13 |E| with it and 2e-9 |E| without; in the
+    reduced cutting run t(15) is 2.6e-6 (linear predictor) and 5.9e-6 (quadratic) relative
+    from the 1e-12 one, against -2.1e-4 and +5.5e-4 without.
 
     From the second iteration on, the active set of the step's quadratic model starts from
     the previous iteration's final one (``qp_warm``; off: from the bounds the point sits on),
@@ -352,7 +364,7 @@ class ProjectedNewton:
         self.chords = 0
         # below this decrement (relative to max(|E|, 1)) the full step is taken without the
         # energy comparison (the quadratic regime; see the class docstring)
-        self.quadratic_below = 1e-6
+        self.quadratic_below = 1e-8
         # leave points of negative curvature along -p instead of raising (set per solve by
         # the caller, see the class docstring)
         self.negative_curvature = False
@@ -538,8 +550,22 @@ class ProjectedNewton:
             self._work["chords"] += 1
             dec = dec_new
             if dec <= self.tol * max(abs(energy), 1.0):
+                self._last_correction(x, w, -1.0, dec, energy, lower, upper)
                 return dec
         return None
+
+    def _last_correction(self, x, w, sign, dec, energy, lower, upper):
+        """At convergence, take the step ``x <- P(x + sign w)`` already computed there (the
+        Newton step, or ``-K0^-1 r`` with the last factorisation) if it is in the quadratic
+        regime and admissible (``dec``: the squared decrement at ``x``; see the class
+        docstring)."""
+        if not 0.0 < dec <= self.quadratic_below * max(abs(energy), 1.0):
+            return
+        trial = self.trial
+        trial.data = x + sign * w
+        self._project(trial, lower, upper)
+        if self.admissible is None or self.admissible(trial):
+            x.data = trial
 
     def solve(self, lower: np.ndarray, upper: np.ndarray) -> CoupledInfo:
         form, x, r, trial = self.form, self.gfx.vec, self.r, self.trial
@@ -576,6 +602,7 @@ class ProjectedNewton:
                 work["negative_curvature"] += 1
             elif abs(dec) <= self.tol * max(abs(energy), 1.0) or dec < 0:
                 # (a negative decrement above the noise floor: round-off, see EnergyNewton)
+                self._last_correction(x, sv, 1.0, dec, energy, lower, upper)
                 return CoupledInfo(it, abs(dec), int((lo | up).sum()), **work)
             step = 1.0
             t0 = time.perf_counter()
@@ -625,6 +652,7 @@ class ProjectedNewton:
                 if self.trace is not None:
                     self.trace[-1]["decrement_after"] = dec_est / max(abs(energy), 1.0)
                 if math.isfinite(dec_est) and 0 <= dec_est <= self.tol * max(abs(energy), 1.0):
+                    self._last_correction(x, Ks, -1.0, dec_est, energy, lower, upper)
                     return CoupledInfo(it, dec_est, int(act_new.sum()), **work)
                 if step == 1.0 and self.chord_steps > 0 and dec_est <= self.chord_entry * dec:
                     # a contraction by chord_entry or more: the old Hessian is still a good one

@@ -89,6 +89,7 @@ class Stepper:
         self.step = 0
         self.dt_next = solver.dt0
         self.dt_prev = solver.dt0
+        self.dt_prev2 = solver.dt0    # the step before (quadratic predictor of d)
         self.phase_steps = 0          # accepted steps in the current phase (predictor)
         self.ledger = Ledger()
         self.R = 0.0
@@ -108,8 +109,11 @@ class Stepper:
         p.restore()
         ubar_old = p.ubar_n
         theta = dt / self.dt_prev if (self.solver.predictor and self.phase_steps > 0) else 0.0
+        # the quadratic extrapolation of d needs three states of the phase
+        rho = (self.dt_prev2 / self.dt_prev
+               if self.solver.predictor_d_order == 2 and self.phase_steps > 1 else None)
         theta_used = p.set_load(phase.load(self.t + dt), theta,
-                                d_max=self.solver.predictor_d_max)
+                                d_max=self.solver.predictor_d_max, rho=rho)
         # the predictor shortened to keep the start admissible (LoadedProblem.set_load)
         self._predictor_shortened = theta_used < theta
         if phase.d_boundary is not None:
@@ -191,7 +195,7 @@ class Stepper:
         self.t = t_old + dt
         self.step += 1
         self.phase_steps += 1
-        self.dt_prev = dt
+        self.dt_prev2, self.dt_prev = self.dt_prev, dt
         meas = p.measure()
         if self.extra_measure is not None:
             meas.update(self.extra_measure())

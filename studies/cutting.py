@@ -69,8 +69,10 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, ord
     # relative over a = 10 -> 45, about a tenth of the step's error of 0.25 %, and the steady
     # speeds of the full runs by 2e-5 and 9e-5; 1e-10 had moved it by 1.5e-5 against 1e-14
     # (bench/PERFORMANCE.md, "Stop 19" and "Stop 25")
+    # Each step starts from d extrapolated quadratically (stop 26: a quarter fewer Newton
+    # iterations per step than the linear extrapolation).
     solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
-                  dd_target=0.1, dd_max=0.2, newton_tol=1e-8)
+                  dd_target=0.1, dd_max=0.2, newton_tol=1e-8, predictor_d_order=2)
     if quick:
         load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")
@@ -119,7 +121,8 @@ def main(argv=None):
                         "the specimen's, pure_shear 0.154; squares if --band-h or "
                         "--band-mesh is given)")
     p.add_argument("--order", type=int, default=DEFAULTS["order"])
-    p.add_argument("--dt", type=float, default=None, help="fixed time step (default: adaptive)")
+    p.add_argument("--dt", type=float, default=DEFAULTS["dt"],
+                   help="fixed time step (default: adaptive)")
     p.add_argument("--a-stop", type=float, default=None,
                    help="crack length that ends the run (default: height - 5; quick: 20)")
     p.add_argument("--t-max", type=float, default=None,

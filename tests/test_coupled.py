@@ -117,6 +117,66 @@ def test_one_gradient_per_iteration(monkeypatch):
     assert calls["apply"] <= info.newton + 1
 
 
+def test_quadratic_regime_takes_the_full_step_without_the_energy(monkeypatch):
+    """A full step whose predicted decrease is below ``quadratic_below * max(|E|, 1)`` is taken
+    without integrating the energy at the trial point (:class:`ProjectedNewton`).  Two steps,
+    three iterations each, the third with a decrement of 5e-10 and 1.8e-9 |E|: with the
+    regime at 1e-8 those two trial energies are not integrated, with it off (0) they are, and
+    the iterates are the same (the full step is accepted either way).  (The last correction
+    at convergence, which the regime also governs, is switched off in both: see the next
+    test.)"""
+    import ngvpf.solvers as S
+    from ngvpf.forms import SplitEnergyForm
+
+    calls = {"energy": 0}
+    energy, init = SplitEnergyForm.Energy, S.ProjectedNewton.__init__
+
+    def counting(self, x):
+        calls["energy"] += 1
+        return energy(self, x)
+
+    monkeypatch.setattr(SplitEnergyForm, "Energy", counting)
+    monkeypatch.setattr(S.ProjectedNewton, "_last_correction", lambda self, *a: None)
+    runs = {}
+    for qb in (0.0, 1e-8):
+        def with_regime(self, *a, _qb=qb, **k):
+            init(self, *a, **k)
+            self.quadratic_below = _qb
+        monkeypatch.setattr(S.ProjectedNewton, "__init__", with_regime)
+        calls["energy"] = 0
+        m, c, info = _one_step(0, steps=2, trace=True)
+        small = sum(t["decrement"] <= 1e-8 and t["step"] == 1.0 for t in c.trace)
+        runs[qb] = (calls["energy"], small, m.d.vec.FV().NumPy().copy(),
+                    m.u.vec.FV().NumPy().copy())
+    assert runs[0.0][1] == runs[1e-8][1] == 2
+    assert runs[0.0][0] - runs[1e-8][0] == 2
+    for k in (2, 3):
+        assert np.max(np.abs(runs[0.0][k] - runs[1e-8][k])) <= 1e-12 * np.max(
+            np.abs(runs[0.0][k]))
+
+
+def test_last_correction_at_convergence(monkeypatch):
+    """At convergence the step already computed there is taken
+    (:meth:`ProjectedNewton._last_correction`).  Two steps at the cutting runs' tolerance
+    1e-8, against the same steps at 1e-14: the squared distance in the energy norm
+    (relative to |E|) is 9e-13 with the correction and 2e-9 without (measured), the largest
+    difference in d 2e-6 against 1.4e-4.  Asserted with a factor 10 of room on the measured
+    figures, and the plain result must stay inside the stopping test's bound 4 tol."""
+    import ngvpf.solvers as S
+
+    mr, cr, _ = _one_step(0, tol=1e-14, steps=2)
+    m1, c1, _ = _one_step(0, tol=1e-8, steps=2)
+    dist1 = _energy_distance2(cr, c1.gfx.vec)
+    dd1 = np.max(np.abs(m1.d.vec.FV().NumPy() - mr.d.vec.FV().NumPy()))
+    monkeypatch.setattr(S.ProjectedNewton, "_last_correction", lambda self, *a: None)
+    m0, c0, _ = _one_step(0, tol=1e-8, steps=2)
+    dist0 = _energy_distance2(cr, c0.gfx.vec)
+    dd0 = np.max(np.abs(m0.d.vec.FV().NumPy() - mr.d.vec.FV().NumPy()))
+    assert dist0 <= 4e-8 and dd0 > 1e-5                  # the plain result: within tolerance
+    assert dist1 <= 1e-11 and dist1 < 1e-2 * dist0
+    assert dd1 < 2e-5 and dd1 < 0.1 * dd0
+
+
 def test_fixed_pattern_inverse_is_the_masked_inverse():
     """ProjectedNewton.inverse_on factorises a fixed pattern (free u-dofs and the live d-dofs) and
     eliminates the live d-dofs that the active set fixes: its result must be the inverse of the

@@ -235,9 +235,11 @@ def test_quick_cutting_regression():
     -1.2e-6 and -1.0e-6, 1/2000 of the step's error, at 1.01 iterations per step; and at stop
     25 with the tolerance 1e-8 and full steps taken without the energy comparison below a
     decrement of 1e-6 |E|, which moved them by -2.2e-4 and -1.8e-4, 1/12 of the step's error,
-    at 1.005 iterations per step).  The dt -> 0 limit of the time to reach a = 19 is 17.177
-    (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163, 17.173, 17.176; backward Euler
-    extrapolates to 17.178); the default is 0.27 % early.
+    at 1.005 iterations per step; and at stop 26 with the quadratic predictor of d and the
+    last correction at convergence, which moved them back by +2.2e-4 and +1.8e-4, to 6e-6
+    relative of the same run at tolerance 1e-12, 14.350931 and 17.133932).  The dt -> 0 limit
+    of the time to reach a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163,
+    17.173, 17.176; backward Euler extrapolates to 17.178); the default is 0.25 % early.
     """
     import sys
     from pathlib import Path
@@ -250,9 +252,9 @@ def test_quick_cutting_regression():
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
     # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(14.347913, rel=1e-6)
-    assert t19 == pytest.approx(17.130892, rel=1e-6)
-    # physics: within 0.5 % of the dt -> 0 limit (measured 0.27 %)
+    assert t15 == pytest.approx(14.351015, rel=1e-6)
+    assert t19 == pytest.approx(17.134031, rel=1e-6)
+    # physics: within 0.5 % of the dt -> 0 limit (measured 0.25 %)
     assert t19 == pytest.approx(17.177, rel=5e-3)
     # the stored energy released per unit crack advance over a in [10, 19] is the tearing energy
     # of eq. (25) for this half width (22.5) within 2 % (measured 1.3 % low: the crack is still

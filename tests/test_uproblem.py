@@ -115,6 +115,51 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.995)
 
 
+def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
+    """``Solver.predictor_d_order = 2``: with ``rho = (t_(n-1) - t_(n-2)) / (t_n - t_(n-1))``
+    the extrapolated ``d`` is the quadratic through the last three states.  For a history
+    ``d(t) = 0.4 + 0.3 t + 0.1 t^2`` at t = -1.5, -1, 0 (rho 0.5) it is ``d(theta)`` exactly,
+    within ``[d_n, max(d_n, d_max)]``; without ``rho`` the linear extrapolation; and the
+    history is shifted by ``accept``."""
+    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
+                       weak_width=0.5, weak_factor=1.0)
+    p = BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
+                   Solver())
+    m = p.model
+    free = m.free_d
+    d_of = lambda t: 0.4 + 0.3 * t + 0.1 * t * t
+    m.d_n.vec.FV().NumPy()[free] = d_of(0.0)
+    m.d_prev.FV().NumPy()[free] = d_of(-1.0)
+    m._d_prev2[free] = d_of(-1.5)
+    for theta in (0.5, 1.0, 1.3):
+        m.restore()
+        m.predict_damage(theta, rho=0.5)
+        assert np.allclose(m.d.vec.FV().NumPy()[free], d_of(theta), rtol=1e-14)
+        m.restore()
+        m.predict_damage(theta)
+        assert np.allclose(m.d.vec.FV().NumPy()[free], 0.4 + theta * (0.4 - d_of(-1.0)))
+    m.restore()
+    m.predict_damage(1.3, d_max=0.9, rho=0.5)         # d(1.3) = 0.959: capped
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.9)
+    # a history levelling off (0, 0.3, 0.4): the quadratic falls (to -0.17 at theta 1), the
+    # start stays at d_n
+    m._d_prev2[free] = 0.0
+    m.d_prev.FV().NumPy()[free] = 0.3
+    m.restore()
+    m.predict_damage(1.0, rho=0.5)
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.4)
+    m.d.vec.FV().NumPy()[free] = 0.45
+    m.accept()
+    assert np.allclose(m._d_prev2[free], 0.3) and np.allclose(m.d_prev.FV().NumPy()[free], 0.4)
+    # a checkpoint without d_(n-2) (written before the quadratic predictor): the runner takes
+    # rho = 1, and the first extrapolation after the resume is the linear one
+    f = m.field_arrays()
+    del f["d_prev2"]
+    m.set_field_arrays(f)
+    m.predict_damage(0.7, rho=1.0)
+    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.45 + 0.7 * 0.05)
+
+
 def test_p1_jacobians_equal_the_interpolated_ones(square_mesh):
     """The admissibility check of P1 membranes computes det F per triangle in numpy; it must
     be the interpolated det F at every quadrature point of the triangle (constant there), for

@@ -244,4 +244,4 @@ def test_numpy_update_equals_the_interpolated_one(square_mesh):
         assert np.ptp(ref) > 0.1                     # a non-trivial field
         assert np.max(np.abs(mine - ref)) < 1e-13 * np.max(np.abs(ref))
     tri, X, _ = m._p1_edges
-    assert not m._points_by_triangle(tri[::-1], X)
+    assert not m._points_by_triangle(tri[::-1], X, m._ref_edges_inv[::-1])

@@ -23,13 +23,16 @@ class LoadedProblem:
     #: halvings of the predictor's ``theta`` tried before the step starts without it
     PREDICTOR_HALVINGS = 4
 
-    def set_load(self, ubar: float, theta: float = 0.0, d_max: float = 1.0) -> float:
+    def set_load(self, ubar: float, theta: float = 0.0, d_max: float = 1.0,
+                 rho: float | None = None) -> float:
         """Set ``ubar`` and the start point of the step: ``u_n`` plus the homogeneous load
         increment, plus ``theta`` times the previous step's increment beyond its homogeneous
         part (linear extrapolation in time, ``theta = dt/dt_prev``; 0 switches it off), and
         ``d`` extrapolated with the same ``theta``
         (:meth:`~ngvpf.model.PhaseFieldModel.predict_damage`), at most to ``max(d_n, d_max)``
-        (``d_max = 0``: ``d`` stays as it is, ``d_n`` after :meth:`restore`).
+        (``d_max = 0``: ``d`` stays as it is, ``d_n`` after :meth:`restore`); with ``rho``
+        (``(t_(n-1) - t_(n-2)) / (t_n - t_(n-1))``) ``d`` is extrapolated quadratically,
+        through ``d_(n-2)`` as well.
 
         An extrapolated start that inverts an element (near the crack tip, where the broken
         column is squeezed, the previous increment can be large) is not a start point a
@@ -51,7 +54,7 @@ class LoadedProblem:
         for _ in range(self.PREDICTOR_HALVINGS + 1):
             u.data = self._u_start + theta * self._u_extra
             if m.admissible(u):
-                m.predict_damage(theta, d_max)
+                m.predict_damage(theta, d_max, rho)
                 return theta
             theta *= 0.5
         u.data = self._u_start
