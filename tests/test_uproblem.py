@@ -74,6 +74,14 @@ def test_inverted_element_is_rejected(square_mesh):
     assert m.admissible(m.u.vec)
 
 
+def _elastic_bar():
+    """A P1 bar of length 10 without a weak zone, elastic (beta = 0), default solver."""
+    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
+                       weak_width=0.5, weak_factor=1.0)
+    return BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
+                      Solver())
+
+
 @pytest.mark.parametrize("c,theta_used", [(0.5, 1.0), (1.5, 0.5), (40.0, 0.0)])
 def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     """The extrapolated start ``u_n + theta (u_n - u_(n-1))`` of a step is halved until no
@@ -81,12 +89,9 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     theta.  Bar at constant load, u_n = 0, u_(n-1) = c x (L - x) / L, so the start has
     det F = 1 - theta c (1 - 2x/L) >= 1 - theta c: admissible at theta 1 for c = 0.5, at 1/2
     for c = 1.5, never down to 1/16 for c = 40 (the start is then u_n)."""
-    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
-                       weak_width=0.5, weak_factor=1.0)
-    p = BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
-                   Solver())
+    p = _elastic_bar()
     m = p.model
-    L = geom.length
+    L = p.geom.length
     prev = ngs.GridFunction(m.V)
     prev.Set(c * ngs.x * (L - ngs.x) / L)
     p._u_prev.data = prev.vec
@@ -121,11 +126,7 @@ def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
     ``d(t) = 0.4 + 0.3 t + 0.1 t^2`` at t = -1.5, -1, 0 (rho 0.5) it is ``d(theta)`` exactly,
     within ``[d_n, max(d_n, d_max)]``; without ``rho`` the linear extrapolation; and the
     history is shifted by ``accept``."""
-    geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
-                       weak_width=0.5, weak_factor=1.0)
-    p = BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
-                   Solver())
-    m = p.model
+    m = _elastic_bar().model
     free = m.free_d
     d_of = lambda t: 0.4 + 0.3 * t + 0.1 * t * t
     m.d_n.vec.FV().NumPy()[free] = d_of(0.0)
