@@ -308,8 +308,9 @@ class ProjectedNewton:
     integration would confirm a decrease of at most 5e-9 |E|); it must still be admissible,
     and the next iteration's decrement checks it.  At the cutting runs' tolerance 1e-8 the
     regime decided little on the default band: 1e-6 and 1e-8 gave the same iterates there
-    (a = 10 -> 45, both cases, stop 26, before the last correction below).  On finer bands 1e-6 costs iterations (elastic,
-    structured 0.177 x 0.109, a in [25, 31]: 2.92 Newton per step against 2.16 at 1e-8).
+    (a = 10 -> 45, both cases, stop 26, before the last correction below).  On finer bands
+    1e-6 costs iterations (elastic, structured 0.177 x 0.109, a in [25, 31]: 2.92 Newton per
+    step against 2.16 at 1e-8).
 
     At convergence, the step already computed at the accepted point (the Newton step of an
     iteration whose start passes the test, or ``-K0^-1 r`` after a step or chord step) is
