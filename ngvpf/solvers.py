@@ -291,7 +291,7 @@ class ProjectedNewton:
     model accounts for (the time stepper books it, :class:`ngvpf.stepper.Stepper`).
 
     Near the solution an iteration is cheaper without a new Hessian: once a full step has cut
-    the decrement by ``chord_entry`` (1e-2) or more, up to ``chord_steps`` (5) chord steps
+    the decrement by ``chord_entry`` (3e-2) or more, up to ``chord_steps`` (5) chord steps
     with the last factorisation follow (a gradient and a solve each, about a sixth of an
     iteration), as long as each shrinks the decrement by ``chord_rate`` (0.3) and keeps the
     active set; the convergence test is the same.  In the cutting runs this saves a third of
@@ -301,7 +301,12 @@ class ProjectedNewton:
     1.69 assemblies per step viscous and 1.59 -> 1.32 elastic, the time to reach a given
     crack length the same to 2.6e-6; 14 % and 16 % off the propagation time of the two-thread
     benchmark.  The viscous steps contract by 1e-3 to 4e-3 per full step (not
-    quadratically: the tip), just short of the old entry.
+    quadratically: the tip), just short of the old entry.  On finer bands the first full
+    step of a viscous step contracts by only 1/40 to 1/250, so the entry is 3e-2 (stop 27;
+    structured band 0.177, a in [25, 31], with ``d``'s predictor at the full ``theta``, see
+    :meth:`ngvpf.problems.base.LoadedProblem.set_load`): 1.92 -> 1.52 Newton iterations per
+    step, 0.50 -> 1.63 chord steps, 3.29 -> 3.02 factorisations (stop 26, with neither
+    change: 2.08 Newton; on the band 0.125, 2.89 -> 2.38 with both).
 
     A full step whose predicted decrease is below ``quadratic_below`` (1e-8) times
     ``max(|E|, 1)`` is taken without comparing energies (the quadratic regime: an energy
@@ -360,7 +365,7 @@ class ProjectedNewton:
         self.qp_warm = True
         # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
-        self.chord_entry = 1e-2
+        self.chord_entry = 3e-2
         self.chord_rate = 0.3
         self.chords = 0
         # below this decrement (relative to max(|E|, 1)) the full step is taken without the

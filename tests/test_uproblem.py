@@ -85,10 +85,11 @@ def _elastic_bar():
 @pytest.mark.parametrize("c,theta_used", [(0.5, 1.0), (1.5, 0.5), (40.0, 0.0)])
 def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     """The extrapolated start ``u_n + theta (u_n - u_(n-1))`` of a step is halved until no
-    element is inverted, and dropped after four halvings; d is extrapolated with the same
-    theta.  Bar at constant load, u_n = 0, u_(n-1) = c x (L - x) / L, so the start has
-    det F = 1 - theta c (1 - 2x/L) >= 1 - theta c: admissible at theta 1 for c = 0.5, at 1/2
-    for c = 1.5, never down to 1/16 for c = 40 (the start is then u_n)."""
+    element is inverted, and dropped after four halvings; d is extrapolated with the full
+    theta whatever u's is (its bounds keep it admissible).  Bar at constant load, u_n = 0,
+    u_(n-1) = c x (L - x) / L, so the start has det F = 1 - theta c (1 - 2x/L) >= 1 - theta c:
+    admissible at theta 1 for c = 0.5, at 1/2 for c = 1.5, never down to 1/16 for c = 40 (the
+    start is then u_n)."""
     p = _elastic_bar()
     m = p.model
     L = p.geom.length
@@ -104,9 +105,10 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     assert m.admissible(m.u.vec)
     u_expected = -theta_used * prev.vec.FV().NumPy()
     assert np.allclose(m.u.vec.FV().NumPy(), u_expected, atol=1e-14)
-    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.2 + 0.1 * theta_used)
+    # d at theta = 1: d_n + (d_n - d_(n-1)), not shortened with u's theta
+    d_ext = 0.2 + 0.1 * 1.0
+    assert np.allclose(m.d.vec.FV().NumPy()[free], d_ext)
     # Solver.predictor_d_max: the same start for u; d at most max(d_n, d_max) (0: d = d_n)
-    d_ext = 0.2 + 0.1 * theta_used
     for d_max, d_start in ((0.0, 0.2), (0.25, min(0.25, d_ext)), (1.0, d_ext)):
         m.restore()
         assert p.set_load(0.0, 1.0, d_max=d_max) == theta_used
