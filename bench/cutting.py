@@ -13,12 +13,20 @@ process, so that its peak memory is its own.
 
     OPENBLAS_NUM_THREADS=1 python bench/cutting.py [--taus 0,0.1] [--configs default,paper]
         [--a-stop A] [--t-max-paper T] [--quick] [--threads N] [--out DIR] [--cases DIR]
+        [--resume]
 
 The paper-faithful run at full size takes many hours; ``--t-max-paper T`` ends its propagation
-at time ``T`` (``--a-stop A`` at a crack length), and a run stopped before a = 90 has its cost
-extrapolated (marked ``extrapolated``): along the crack from the last 30 % of its advance
-(steps per unit advance, median wall time per step) once it has advanced 10, in time to the
-first full run's duration before that.
+at time ``T``, and a run stopped before a = 90 has its cost extrapolated (marked
+``extrapolated``): along the crack from the last 30 % of its advance (steps per unit advance,
+median wall time per step) once it has advanced 10, in time to the first full run's duration
+before that.  ``--a-stop A`` ends every run at the crack length ``A`` instead: they are then
+compared over the same advance, a = 10 -> A, with nothing extrapolated.
+
+``--resume`` continues a run whose directory under ``--out`` holds a checkpoint of the same
+configuration (one stopped by hand or by the machine, or one to be taken to a later
+``--a-stop`` or ``--t-max-paper``) instead of starting it over; a finished run is then
+reported as it is.  Its wall times are those of all its sessions; its peak memory is the last
+session's.
 
 ``--cases DIR`` reports finished runs found there (``DIR/<case>/summary.json`` with the same
 configuration up to the crack length and time that ended it; the one that got furthest)
@@ -123,17 +131,30 @@ def config_for(name, tau, a_stop, quick=False, t_max=None):
     return cfg
 
 
-def _child(cfg_dict, out, threads, result_queue):
+def costed_to(cfg, quick, a_stop):
+    """Crack length a run of ``cfg`` is costed to: the end of the range ``A_RANGE``, or the
+    run's own ``a_stop`` for the reduced specimen (``quick``: its crack stops there, and its
+    run is the full one) or when ``--a-stop`` ends every run at the same length (``a_stop``:
+    the runs are compared over the same advance)."""
+    return cfg.loading.a_stop if quick or a_stop is not None else A_RANGE[1]
+
+
+def _child(cfg_dict, out, threads, resume, result_queue):
     from ngvpf.params import run_from_dict
     from ngvpf.runner import run
-    res = run(run_from_dict(cfg_dict), out, overwrite=True, threads=threads)
+    res = run(run_from_dict(cfg_dict), out, overwrite=not resume, resume=resume,
+              threads=threads)
     result_queue.put(res.summary)
 
 
-def measure(cfg, out, threads):
+def measure(cfg, out, threads, resume=False):
+    """Run ``cfg`` into ``out`` in a process of its own (its peak memory is the run's) and
+    return its summary; ``resume``: continue from ``out/checkpoint.pkl``, which must belong to
+    the same configuration up to its time limit and ``a_stop`` (else the run is refused), rather
+    than start over."""
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
-    p = ctx.Process(target=_child, args=(cfg.to_dict(), str(out), threads, q))
+    p = ctx.Process(target=_child, args=(cfg.to_dict(), str(out), threads, resume, q))
     p.start()
     while True:                     # the child may die without a summary (e.g. killed)
         try:
@@ -268,6 +289,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--out", type=Path, default=Path("results") / "bench_cutting")
     ap.add_argument("--cases", type=Path, default=None)
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the runs under --out from their checkpoints (same "
+                         "configuration up to --a-stop and the time limit)")
     a = ap.parse_args(argv)
     names = a.configs.split(",")
     for name in names:
@@ -288,10 +312,11 @@ def main(argv=None):
                 s, run_dir = results.read_json(found / "summary.json"), found
             else:
                 run_dir = a.out / f"{name}_tau{tau:g}"
-                s = measure(cfg, run_dir, a.threads)
-            # the reduced specimen's crack stops at its a_stop: its run is the full one
-            rows.append(report(name, s, run_dir, t_full,
-                               cfg.loading.a_stop if a.quick else A_RANGE[1]))
+                resume = a.resume and (run_dir / "checkpoint.pkl").exists()
+                if resume:
+                    print(f"[{name}] resuming {run_dir} from its checkpoint", flush=True)
+                s = measure(cfg, run_dir, a.threads, resume)
+            rows.append(report(name, s, run_dir, t_full, costed_to(cfg, a.quick, a.a_stop)))
             if t_full is None and rows[-1]["extrapolated"] is None:
                 t_full = rows[-1]["propagation_t"]      # the first full run sets the duration
         # the references are speeds of the paper's specimen, not of the reduced one

@@ -41,6 +41,55 @@ def test_bench_cutting_quick_reports_every_figure(tmp_path):
     assert rows["structured"]["dofs_u"] != rows["default"]["dofs_u"]    # another mesh
 
 
+@pytest.mark.slow
+def test_bench_cutting_resume_continues_a_shortened_run(tmp_path):
+    """``--resume`` takes a run under ``--out`` on from its checkpoint (here one ended at
+    ``--a-stop 12``, taken on to 13) instead of starting it over: the steps already made are
+    kept as they were, and the report is the whole run's.  A checkpoint of another
+    configuration is refused rather than continued."""
+    out = tmp_path / "bench"
+    cmd = [sys.executable, str(ROOT / "bench" / "cutting.py"), "--quick", "--taus", "0",
+           "--configs", "default", "--threads", "1", "--out", str(out)]
+    run = lambda *extra: subprocess.run(cmd + list(extra), cwd=ROOT, capture_output=True,
+                                        text=True, timeout=900)
+    first = run("--a-stop", "12")
+    assert first.returncode == 0, first.stderr[-2000:]
+    hist = out / "default_tau0" / "history.csv"
+    before = hist.read_text().splitlines()
+    second = run("--a-stop", "13", "--resume")
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "resuming" in second.stdout
+    after = hist.read_text().splitlines()
+    # the rows carry each step's wall times: a run started over would not repeat them
+    assert after[:len(before)] == before and len(after) > len(before)
+    row = json.loads((out / "bench_tau0.json").read_text())["runs"][0]
+    assert 13.0 <= row["a_final"] < 14.0
+    assert row["propagation_steps"] == sum(",propagation," in line for line in after)
+    # another configuration (a different chi) in the same directory: refused
+    cfg = out / "default_tau0" / "config.json"
+    c = json.loads(cfg.read_text())
+    c["material"]["chi"] += 1.0
+    cfg.write_text(json.dumps(c))
+    third = run("--a-stop", "14", "--resume")
+    assert third.returncode != 0 and "different run" in third.stdout + third.stderr
+
+
+def test_bench_cutting_costs_shortened_runs_over_their_advance():
+    """A run is costed to a = 90, except where every run stops at the same crack length
+    (``--a-stop``) or on the reduced specimen: then over its own advance, so that a run of
+    either configuration ended at ``--a-stop`` is not extrapolated beyond it."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_cutting", ROOT / "bench" / "cutting.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    full = mod.config_for("paper", 0.1, None)
+    assert mod.costed_to(full, False, None) == mod.A_RANGE[1] == 90.0
+    short = mod.config_for("paper", 0.1, 15.0)
+    assert mod.costed_to(short, False, 15.0) == 15.0
+    quick = mod.config_for("default", 0.0, None, quick=True)
+    assert mod.costed_to(quick, True, None) == quick.loading.a_stop < 90.0
+
+
 def _scaling_module():
     import importlib.util
     spec = importlib.util.spec_from_file_location("bench_scaling", ROOT / "bench" / "scaling.py")
