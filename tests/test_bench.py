@@ -41,6 +41,15 @@ def test_bench_cutting_quick_reports_every_figure(tmp_path):
     assert rows["structured"]["dofs_u"] != rows["default"]["dofs_u"]    # another mesh
 
 
+def _bench_module(name):
+    """The script ``bench/<name>.py`` imported as a module."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 @pytest.mark.slow
 def test_bench_cutting_resume_continues_a_shortened_run(tmp_path):
     """``--resume`` takes a run under ``--out`` on from its checkpoint (here one ended at
@@ -78,10 +87,7 @@ def test_bench_cutting_costs_shortened_runs_over_their_advance():
     """A run is costed to a = 90, except where every run stops at the same crack length
     (``--a-stop``) or on the reduced specimen: then over its own advance, so that a run of
     either configuration ended at ``--a-stop`` is not extrapolated beyond it."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("bench_cutting", ROOT / "bench" / "cutting.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _bench_module("cutting")
     full = mod.config_for("paper", 0.1, None)
     assert mod.costed_to(full, False, None) == mod.A_RANGE[1] == 90.0
     short = mod.config_for("paper", 0.1, 15.0)
@@ -90,18 +96,10 @@ def test_bench_cutting_costs_shortened_runs_over_their_advance():
     assert mod.costed_to(quick, True, None) == quick.loading.a_stop < 90.0
 
 
-def _scaling_module():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("bench_scaling", ROOT / "bench" / "scaling.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_scaling_needs_three_band_sizes():
     """Both modes of ``bench/scaling.py`` fit an exponent only through three or more distinct
     band sizes (the per-iteration mode fitted one through a single point before)."""
-    sc = _scaling_module()
+    sc = _bench_module("scaling")
     assert sc.band_sizes("0.25,0.177,0.125") == [0.25, 0.177, 0.125]
     for bad in ("0.25", "0.25,0.125", "0.25,0.25,0.125"):
         with pytest.raises(SystemExit, match="three distinct band sizes"):
@@ -113,7 +111,7 @@ def test_scaling_needs_three_band_sizes():
 def test_scaling_step_figures_and_exponents():
     """The per-step figures take only the propagation steps with the tip in the window, and
     the fitted exponents recover a known power law; too few steps are refused."""
-    sc = _scaling_module()
+    sc = _bench_module("scaling")
     hist = [{"phase": "insert", "a": 26.0, "t_wall": 99.0, "newton": 9, "t_assembly": 9.0,
              "t_factorisation": 9.0}]
     hist += [{"phase": "propagation", "a": a, "t_wall": 50.0, "newton": 20,
@@ -156,7 +154,7 @@ def test_scaling_structured_bands_keep_the_default_cell_shape():
     """``--band-mesh structured`` refines the default band at its cell shape: at 0.25 it is
     the default band itself (0.154 across, 13 columns), at 0.125 the cells are halved both
     ways; netgen's bands have square (free) cells."""
-    sc = _scaling_module()
+    sc = _bench_module("scaling")
     assert sc.default_aspect() == pytest.approx(0.154 / 0.25)
     c = sc.step_config(0.25, 0.1, band_mesh="structured")
     assert c.geometry == sc.cutting_config(tau=0.1).geometry
