@@ -63,7 +63,9 @@ PAPER_FAITHFUL = {"band_h": 0.1, "band_mesh": "free", "dt": PAPER_DT, "scheme": 
                   "viscous_scheme": "rk5", "stagger_tol": 1e-3 * PAPER_DT,
                   "cv_tol": 1e-3 * PAPER_DT,
                   # not the paper's: back to dt after a cut; no per-step energy check
-                  "dt_grow": 2.0, "balance_tol": 1.0}
+                  "dt_grow": 2.0, "balance_tol": 1.0,
+                  # no local solve (the coupled scheme's; inert in the staggered one)
+                  "local_radius": 0.0}
 
 #: name -> (description, changes of cutting_config)
 CONFIGS = {
@@ -74,6 +76,8 @@ CONFIGS = {
     "following": ("default with the factorisation pattern following the active set "
                   "(pattern_rings 0: a new symbolic analysis at every change)",
                   {"pattern_rings": 0}),
+    "global": ("default without the local solve at the damage front before each coupled "
+               "solve (Solver.local_radius 0, the default until stop 28)", {"local_radius": 0.0}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
                     "(Solver.predictor_d_max 0)", {"predictor_d_max": 0.0}),
     "p2": ("P2 displacements (d stays P1) on netgen's band h 0.25, coupled, BDF2, adaptive "

@@ -84,13 +84,14 @@ class SplitEnergyForm:
                  affine_in=None, shift=None):
         if shift is not None and (affine_in is None or data_key is None):
             raise ValueError("SplitEnergyForm: shift needs affine_in and data_key")
+        self.space, self.nonlinear_density, self.dx = space, nonlinear, dx
         self.nonlinear = ngs.BilinearForm(space, symmetric=True)
         self.nonlinear += ngs.Variation(nonlinear * dx)
         self.quadratic = ngs.BilinearForm(space, symmetric=True)
         self.quadratic += ngs.Variation(quadratic * dx)
         self._key = hessian_key
         self._assembled_key = None
-        self._pattern_checked = False
+        self._checked = []                 # matrices whose pattern was checked
         self._r = None
         self._data_key = data_key
         self._affine = affine_in
@@ -108,17 +109,29 @@ class SplitEnergyForm:
         return self.nonlinear.mat
 
     def Energy(self, x) -> float:  # noqa: N802 (the BilinearForm interface)
-        if self._data_key is None:
-            return self.nonlinear.Energy(x) + self.quadratic.Energy(x)
-        s = self._step_from_x0(x)
-        self._r.data = self.quadratic.mat * s
-        e_q = self._e0 + ngs.InnerProduct(self._r0, s) + 0.5 * ngs.InnerProduct(s, self._r)
-        return self.nonlinear.Energy(x) + e_q
+        return self.nonlinear.Energy(x) + self.quadratic_energy(x)
 
     def Apply(self, x, r):  # noqa: N802
+        self.nonlinear.Apply(x, r)
+        self.add_quadratic_gradient(x, r)
+
+    def AssembleLinearization(self, x):  # noqa: N802
+        self.nonlinear.AssembleLinearization(x)
+        self.add_quadratic_hessian(x, self.nonlinear.mat)
+
+    # -- the quadratic part alone (also used by PatchForm) ----------------------------------
+    def quadratic_energy(self, x) -> float:
+        """``E_q(x)``, integrated or (``data_key``) from its expansion."""
+        if self._data_key is None:
+            return self.quadratic.Energy(x)
+        s = self._step_from_x0(x)
+        self._r.data = self.quadratic.mat * s
+        return self._e0 + ngs.InnerProduct(self._r0, s) + 0.5 * ngs.InnerProduct(s, self._r)
+
+    def add_quadratic_gradient(self, x, r):
+        """``r += r_q(x)``."""
         if self._r is None:
             self._r = x.CreateVector()
-        self.nonlinear.Apply(x, r)
         if self._data_key is None:
             self.quadratic.Apply(x, self._r)
             r.data += self._r
@@ -127,15 +140,15 @@ class SplitEnergyForm:
         r.data += self._r0
         r.data += self.quadratic.mat * s
 
-    def AssembleLinearization(self, x):  # noqa: N802
-        self.nonlinear.AssembleLinearization(x)
+    def add_quadratic_hessian(self, x, mat):
+        """``mat += K_q`` (entrywise: ``mat`` must have the quadratic form's pattern)."""
         self._quadratic_hessian(x)
-        if not self._pattern_checked:
-            if not _same_pattern(self.nonlinear.mat, self.quadratic.mat):
+        if not any(m is mat for m in self._checked):
+            if not _same_pattern(mat, self.quadratic.mat):
                 raise RuntimeError("SplitEnergyForm: the two parts have different sparsity "
                                    "patterns; their matrices cannot be added entrywise")
-            self._pattern_checked = True
-        self.nonlinear.mat.AsVector().data += self.quadratic.mat.AsVector()
+            self._checked.append(mat)
+        mat.AsVector().data += self.quadratic.mat.AsVector()
 
     def _quadratic_hessian(self, x):
         """Assemble the quadratic part's Hessian if its key changed (at any point: it is the
@@ -248,6 +261,72 @@ class SplitEnergyForm:
                     f"(relative)")
             self._shift_checked = True
         return e
+
+
+class PatchForm:
+    """The energy of a :class:`SplitEnergyForm` with its nonlinear part integrated over a
+    selected set of elements only (a *patch*), its quadratic part over the whole domain.
+
+    For a dof whose support lies in the patch (an *interior* dof), gradient and Hessian rows
+    are those of the whole form: the elements outside contribute nothing to them.  With the
+    other dofs fixed, ``Energy`` differs from the whole form's by a constant, so minimising it
+    over the interior dofs is the whole problem's minimisation over them at a fraction of the
+    cost of an assembly (what :class:`ngvpf.solvers.ProjectedNewton` needs: ``Energy``,
+    ``Apply``, ``AssembleLinearization``, ``mat``).
+
+    Parameters
+    ----------
+    split : SplitEnergyForm
+        The whole form; its quadratic part (cached Hessian, expansion) is shared, its
+        nonlinear density is integrated with its measure over the patch.
+    n_elements : int
+        Number of elements of the mesh.
+
+    The patch is set by :meth:`select`.  The element restriction is NGSolve's
+    ``SetDefinedOnElements`` of the integrator, which also restricts the matrix graph built at
+    the first assembly; that first assembly is therefore done over all elements, so that the
+    matrix has the whole form's pattern whatever patch follows.
+    """
+
+    def __init__(self, split: SplitEnergyForm, n_elements: int):
+        self.split = split
+        self.elements = ngs.BitArray(n_elements)
+        self.elements.Set()
+        self.nonlinear = ngs.BilinearForm(split.space, symmetric=True)
+        self.nonlinear += ngs.Variation(split.nonlinear_density * split.dx)
+        for integrator in self.nonlinear.integrators:
+            integrator.SetDefinedOnElements(self.elements)
+        self._graph_built = False
+        self.n_selected = n_elements
+
+    @property
+    def mat(self):
+        return self.nonlinear.mat
+
+    def select(self, elements: np.ndarray, x):
+        """Integrate the nonlinear part over the elements ``elements`` (indices) from now on;
+        ``x`` is a vector of the space (for the first, full assembly)."""
+        if not self._graph_built:
+            self.elements.Set()
+            self.nonlinear.AssembleLinearization(x)
+            self._graph_built = True
+        self.elements.Clear()
+        for i in np.asarray(elements, dtype=int):
+            self.elements.Set(int(i))
+        self.n_selected = len(elements)
+
+    def Energy(self, x) -> float:  # noqa: N802 (the BilinearForm interface)
+        return self.nonlinear.Energy(x) + self.split.quadratic_energy(x)
+
+    def Apply(self, x, r):  # noqa: N802
+        self.nonlinear.Apply(x, r)
+        self.split.add_quadratic_gradient(x, r)
+
+    def AssembleLinearization(self, x):  # noqa: N802
+        if not self._graph_built:
+            raise RuntimeError("PatchForm: select() a patch before the first assembly")
+        self.nonlinear.AssembleLinearization(x)
+        self.split.add_quadratic_hessian(x, self.nonlinear.mat)
 
 
 def _same_key(a, b) -> bool:

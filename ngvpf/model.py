@@ -34,8 +34,9 @@ import numpy as np
 import ngsolve as ngs
 
 from . import energies
-from .forms import SplitEnergyForm
+from .forms import PatchForm, SplitEnergyForm
 from .kinematics import Sym3
+from .patch import FrontPatch
 from .params import Discretisation, Material, Solver
 from .solvers import (COUPLED_WORK, DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton,
                       SolverError, Timers, _csr, primal_dual_active_set)
@@ -329,6 +330,17 @@ class PhaseFieldModel:
                                         inverse=self.solver.linear_solver,
                                         admissible=self._admissible_x, timers=self.timers,
                                         pattern_rings=self.solver.pattern_rings)
+        # the local solve on the patch around the damage front (see solve_coupled)
+        self._patch = self._local = None
+        if self.solver.local_radius > 0.0:
+            self._patch = FrontPatch(self.mesh, self.X, self.solver.local_radius)
+            self._local = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
+                                          self.solver.newton_tol, self.solver.newton_maxit,
+                                          inverse=self.solver.linear_solver,
+                                          admissible=self._admissible_x, timers=self.timers,
+                                          pattern_rings=self.solver.pattern_rings)
+            self._local.small_systems = True
+            self._x_local_start = self.x.vec.CreateVector()
 
     def _admissible_x(self, vec) -> bool:
         self._xt.vec.data = vec
@@ -346,14 +358,51 @@ class PhaseFieldModel:
 
     def solve_coupled(self, lower: np.ndarray):
         """Projected Newton on (u, d) from the current fields; the displacement residual is
-        left in ``newton.r`` (reactions)."""
+        left in ``newton.r`` (reactions).
+
+        With ``Solver.local_radius > 0`` the global solve starts from a local one: the same
+        minimisation over the dofs interior to the elements within ``local_radius`` of the
+        damage front (the vertices whose ``d`` the start point moves by a tenth of the most or
+        more, :class:`~ngvpf.patch.FrontPatch`), all other dofs fixed, with the nonlinear part
+        of the functional assembled on those elements only (:class:`~ngvpf.forms.PatchForm`).
+        The solution is the global solve's either way; the local one only moves its start
+        point.  A local solve that fails leaves the start point as it was (counted in
+        ``local_failures``)."""
         c = self.coupled_solver()
+        local_its, local_failed = self._solve_local(lower) if self._local is not None else (0, 0)
         info = c.solve(lower, self._upper)
+        info.local_iterations, info.local_failures = local_its, local_failed
         self.u.vec.data = self.x.components[0].vec
         self.d.vec.data = self.x.components[1].vec
         # reactions from the displacement part of the coupled residual
         self.newton.r.FV().NumPy()[:] = c.r.FV().NumPy()[: self.V.ndof]
         return info
+
+    def _solve_local(self, lower: np.ndarray) -> tuple[int, int]:
+        """The local solve of :meth:`solve_coupled` on ``self.x``; returns its Newton
+        iterations and whether it failed (0 or 1)."""
+        nv = self.mesh.nv
+        xa = self.x.vec.FV().NumPy()
+        # (the free dofs only: a Dirichlet value of d is not a change of the solution)
+        change = np.where(self.free_d[:nv], xa[self.V.ndof:self.V.ndof + nv] - lower[:nv], 0.0)
+        elements = self._patch.elements(change)
+        if elements is None:
+            return 0, 0
+        free = self._patch.interior(elements) & self._coupled.free
+        if not free[self.V.ndof:].any():
+            return 0, 0
+        form = self._cached(("coupled_patch", self._neq),
+                            lambda: PatchForm(self.coupled_form(self._neq), self.mesh.ne))
+        form.select(np.flatnonzero(elements), self.x.vec)
+        loc = self._local
+        loc.form, loc.free, loc.negative_curvature = form, free, False
+        self._x_local_start.data = self.x.vec
+        try:
+            return loc.solve(lower, self._upper).iterations, 0
+        except SolverError:
+            # an accelerator only: the global solve starts from the unchanged start point
+            self.x.vec.data = self._x_local_start
+            return 0, 1
 
     def admissible(self, vec) -> bool:
         """No inverted element: the Jacobian is positive at every quadrature point."""

@@ -323,6 +323,11 @@ class Solver(_Params):
         set, a new analysis at every change (measured in the cutting runs: a factorisation
         with analysis costs 1.3 times a numeric update on one thread; more on two, where only
         the numeric part runs in parallel).
+    local_radius : float
+        ``scheme = "coupled"``: each coupled solve first minimises over the dofs interior to
+        the elements within this distance (in ``l_f``) of the damage front, the others fixed
+        (:meth:`~ngvpf.model.PhaseFieldModel.solve_coupled`); ``0`` switches it off.  In
+        ``[0, 100]``.  The solution does not depend on it, only the work.
     time_scheme : str
         ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
         paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
@@ -387,6 +392,7 @@ class Solver(_Params):
     balance_tol: float = 0.05
     linear_solver: str = "sparsecholesky"
     pattern_rings: int = 3
+    local_radius: float = 0.0
     time_scheme: str = "euler"
     predictor: bool = True
     predictor_d_max: float = 1.0
@@ -441,6 +447,7 @@ class Solver(_Params):
         _set(self, "balance_tol", check_real(o, "balance_tol", self.balance_tol, 0.0, 1.0,
                                              lo_open=True, allow_inf=False))
         _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
+        _set(self, "local_radius", check_real(o, "local_radius", self.local_radius, 0.0, 100.0))
         _set(self, "linear_solver", check_choice(o, "linear_solver", self.linear_solver,
                                                  {"sparsecholesky", "umfpack", "pardiso"}))
 

@@ -247,7 +247,8 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
 # ---------------------------------------------------------------------------------------------
 #: the work counts of a coupled solve (fields of :class:`CoupledInfo`, history columns
 #: ``coupled_<name>``)
-COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords", "negative_curvature")
+COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords", "negative_curvature",
+                "local_iterations", "local_failures")
 
 
 @dataclass
@@ -257,8 +258,10 @@ class CoupledInfo:
     active-set iteration of the step's quadratic model, :meth:`ProjectedNewton._qp_step`),
     ``halvings`` (step-length halvings of the line search, each an energy evaluation),
     ``short_steps`` (iterations that took a step shorter than 1), ``chords`` (chord steps,
-    :meth:`ProjectedNewton._chord`) and ``negative_curvature`` (iterations that left a point
-    of negative curvature, :attr:`ProjectedNewton.negative_curvature`)."""
+    :meth:`ProjectedNewton._chord`), ``negative_curvature`` (iterations that left a point
+    of negative curvature, :attr:`ProjectedNewton.negative_curvature`), and the Newton
+    iterations and failures of the local solve before it
+    (:meth:`ngvpf.model.PhaseFieldModel.solve_coupled`; not in ``iterations``)."""
 
     iterations: int
     decrement: float
@@ -268,6 +271,34 @@ class CoupledInfo:
     short_steps: int = 0
     chords: int = 0
     negative_curvature: int = 0
+    local_iterations: int = 0
+    local_failures: int = 0
+
+
+class _SubmatrixSolve(ngs.BaseMatrix):
+    """``y = K[idx, idx]^-1 x[idx]`` on the entries ``idx``, zero on the others, from scipy
+    LU factors ``lu`` (:meth:`ProjectedNewton._submatrix_inverse`)."""
+
+    def __init__(self, lu, idx, n):
+        super().__init__()
+        self.lu, self.idx, self.n = lu, idx, n
+
+    def Mult(self, x, y):  # noqa: N802 (the BaseMatrix interface)
+        ya = y.FV().NumPy()
+        ya[:] = 0.0
+        ya[self.idx] = self.lu.solve(x.FV().NumPy()[self.idx])
+
+    def Height(self):  # noqa: N802
+        return self.n
+
+    def Width(self):  # noqa: N802
+        return self.n
+
+    def CreateColVector(self):  # noqa: N802
+        return ngs.BaseVector(self.n)
+
+    def CreateRowVector(self):  # noqa: N802
+        return ngs.BaseVector(self.n)
 
 
 class ProjectedNewton:
@@ -381,6 +412,12 @@ class ProjectedNewton:
         self._work = dict.fromkeys(COUPLED_WORK, 0)
         self._r_chord = gfx.vec.CreateVector()
         self._w_chord = gfx.vec.CreateVector()
+        # factorise the Hessian on the free dofs with scipy's SuperLU on the extracted
+        # submatrix instead of NGSolve's sparse Cholesky on the whole matrix (see inverse_on):
+        # for a solve over a small patch of a large mesh
+        self.small_systems = False
+        self._diag_key = None
+        self._diag_pos = None
 
     def inverse_on(self, mask: np.ndarray):
         """Inverse of the Hessian on the free dofs ``mask`` (zero on the others).
@@ -396,6 +433,8 @@ class ProjectedNewton:
         (``Update()``) of the same pattern.
         """
         mat = self.form.mat
+        if self.small_systems:
+            return self._submatrix_inverse(mat, mask)
         if self.inverse != "sparsecholesky" or self.pattern_rings <= 0:
             # the pattern follows the mask: a numeric update only for a repeated mask
             same = (self._inv is not None and self.inverse == "sparsecholesky"
@@ -432,6 +471,22 @@ class ProjectedNewton:
             self.numeric += 1
         return ngs.Projector(ngs.BitArray(mask), True) @ self._inv
 
+    def _submatrix_inverse(self, mat, mask):
+        """Inverse on ``mask`` from the LU factors of the extracted submatrix (``small_systems``:
+        NGSolve's sparse Cholesky on a mask of a few thousand dofs still spends some 25-35 ms
+        on the whole matrix, measured on 55k dofs; the extraction is proportional to the
+        submatrix)."""
+        vals, cols, ptr = mat.CSR()
+        n = mat.height
+        K = sp.csr_matrix((np.asarray(vals), np.asarray(cols), np.asarray(ptr)), shape=(n, n))
+        idx = np.flatnonzero(mask)
+        try:
+            lu = spla.splu(K[idx][:, idx].tocsc())
+        except RuntimeError as err:            # exactly singular
+            raise SolverError("factorisation failed", str(err)) from err
+        self.numeric += 1
+        return _SubmatrixSolve(lu, idx, n)
+
     def _new_pattern(self, mat, mask):
         """Live set and pattern for :meth:`inverse_on`: the free d-dofs of ``mask`` grown by
         ``pattern_rings`` rings of the d-d coupling graph (the Hessian's), within the free dofs."""
@@ -464,10 +519,16 @@ class ProjectedNewton:
         d[fd] = np.clip(d[fd], lower[fd], upper[fd])
 
     def _diagonal(self) -> np.ndarray:
-        rows, cols, vals = _entries(self.form.mat)
-        diag = np.zeros(self.form.mat.height)
-        on = rows == cols
-        diag[rows[on]] = vals[on]
+        mat = self.form.mat
+        if self._diag_key is not mat:
+            # the storage positions of the diagonal, for as long as the matrix is the same
+            rows, cols, _ = _entries(mat)
+            on = np.flatnonzero(rows == cols)
+            self._diag_pos = (rows[on], on)
+            self._diag_key = mat
+        diag = np.zeros(mat.height)
+        where, pos = self._diag_pos
+        diag[where] = mat.AsVector().FV().NumPy()[pos]
         return diag
 
     def _qp_step(self, d, rd, lower, upper, step, Ks, guess=None):

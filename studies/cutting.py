@@ -70,9 +70,12 @@ def cutting_config(lambda_pre=2.0, beta=5.0, chi=15.0, tau=0.0, band_h=None, ord
     # speeds of the full runs by 2e-5 and 9e-5; 1e-10 had moved it by 1.5e-5 against 1e-14
     # (bench/PERFORMANCE.md, "Stop 19" and "Stop 25")
     # Each step starts from d extrapolated quadratically (stop 26: a quarter fewer Newton
-    # iterations per step than the linear extrapolation).
+    # iterations per step than the linear extrapolation), and the coupled solve from a local
+    # one within 1.5 of the damage front (stop 29: one global Newton iteration per step on
+    # every band instead of 1.2-2.4, bench/PERFORMANCE.md).
     solver = dict(dt0=1e-3, dt_max=0.2, scheme="coupled", compile="real", time_scheme="bdf2",
-                  dd_target=0.1, dd_max=0.2, newton_tol=1e-8, predictor_d_order=2)
+                  dd_target=0.1, dd_max=0.2, newton_tol=1e-8, predictor_d_order=2,
+                  local_radius=1.5)
     if quick:
         load.update(a_stop=20.0, snapshots=(15.0,))
         solver.update(compile="fast")

@@ -22,7 +22,8 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     from ngvpf.problems.membrane import MembraneProblem
 
     cfg = cutting_config(tau=0.0, quick=True)
-    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol))
+    # the global solver alone (no local solve first, which would take its iterations)
+    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol, local_radius=0.0))
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     m = p.model
     c = m._coupled
@@ -360,3 +361,47 @@ def test_a_point_of_negative_curvature_is_left_only_when_allowed():
     assert info.negative_curvature >= 1
     assert info.negative_curvature == sum(t["negative_curvature"] for t in c.trace)
     assert c.trace[0]["negative_curvature"] and not c.trace[-1]["negative_curvature"]
+
+
+def _predicted_step(local_radius):
+    """The quick cutting specimen pre-stretched to 2.2 with the cut inserted, a damage step of
+    dt = 0.05 from d = 0, then a second one from the linear extrapolation of the first (as the
+    time stepper starts it): the start point moves d near the tip.  Returns the model and the
+    second step's info."""
+    from cutting import cutting_config
+    from ngvpf.problems.membrane import MembraneProblem
+
+    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=1e-10, local_radius=local_radius))
+    p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
+    m = p.model
+    ubar = cfg.geometry.half_width * (2.2 - 1.0)
+    p.set_load(ubar)
+    p.set_d_boundary(1.0)
+    m.set_viscous_mode("evolve", 0.05)
+    m.prepare_step(0.05)
+    m.staggered_step(0.05)
+    p.accept()
+    p.set_load(ubar, theta=1.0)
+    info = m.staggered_step(0.05, dt_prev=0.05)
+    return m, info
+
+
+def test_local_solve_moves_the_start_not_the_solution():
+    """With ``local_radius`` the coupled solve first minimises over the dofs inside the patch
+    around the damage front: the solution is the same to the solver's accuracy, the global
+    iterations fewer."""
+    m0, i0 = _predicted_step(0.0)
+    m1, i1 = _predicted_step(1.0)
+    assert i0.coupled_work["local_iterations"] == 0
+    assert i1.coupled_work["local_iterations"] > 0
+    assert i1.coupled_work["local_failures"] == 0
+    assert not i1.coupled_fallback
+    assert i1.newton < i0.newton
+    # both pass the same stopping test: the bounds of the chord test above (measured: 2 -> 1
+    # global iterations, 2 local ones; 1.4e-6 in d and 3.3e-5 in u apart, in a step that
+    # moves d by 0.24)
+    dd = np.max(np.abs(m0.d.vec.FV().NumPy() - m1.d.vec.FV().NumPy()))
+    du = np.max(np.abs(m0.u.vec.FV().NumPy() - m1.u.vec.FV().NumPy()))
+    assert dd < 1e-5 and du < 1e-4
+    assert np.max(m1.d.vec.FV().NumPy() - m1.d_n.vec.FV().NumPy()) > 0.01

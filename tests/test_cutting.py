@@ -237,7 +237,10 @@ def test_quick_cutting_regression():
     decrement of 1e-6 |E|, which moved them by -2.2e-4 and -1.8e-4, 1/12 of the step's error,
     at 1.005 iterations per step; and at stop 26 with the quadratic predictor of d and the
     last correction at convergence, which moved them back by +2.2e-4 and +1.8e-4, to 6e-6
-    relative of the same run at tolerance 1e-12, 14.350931 and 17.133932).  The dt -> 0 limit
+    relative of the same run at tolerance 1e-12, 14.350931 and 17.133932; and at stop 29 with
+    the local solve at the damage front before each coupled solve, which moved them by -6.0e-6
+    and -5.9e-6, to 2e-7 and 1.2e-7 of that run, at 1.00 global and 1.00 local iterations per
+    step).  The dt -> 0 limit
     of the time to reach a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163,
     17.173, 17.176; backward Euler extrapolates to 17.178); the default is 0.25 % early.
     """
@@ -252,8 +255,12 @@ def test_quick_cutting_regression():
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
     # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(14.351015, rel=1e-6)
-    assert t19 == pytest.approx(17.134031, rel=1e-6)
+    assert t15 == pytest.approx(14.350928, rel=1e-6)
+    assert t19 == pytest.approx(17.133930, rel=1e-6)
+    # the local solve ran in the propagation steps and never failed
+    prop = [r for r in h if r["phase"] == "propagation"]
+    assert sum(r["coupled_local_iterations"] for r in prop) > 0.5 * len(prop)
+    assert sum(r["coupled_local_failures"] for r in prop) == 0
     # physics: within 0.5 % of the dt -> 0 limit (measured 0.25 %)
     assert t19 == pytest.approx(17.177, rel=5e-3)
     # the stored energy released per unit crack advance over a in [10, 19] is the tearing energy

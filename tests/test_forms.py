@@ -4,6 +4,8 @@ import numpy as np
 import ngsolve as ngs
 import pytest
 
+from netgen.geom2d import unit_square
+
 from ngvpf import energies
 from ngvpf.forms import SplitEnergyForm
 from ngvpf.kinematics import MembraneKinematics
@@ -192,3 +194,78 @@ def test_a_wrong_shift_is_refused(square_mesh):
     with pytest.raises(ValueError, match="shift needs affine_in"):
         SplitEnergyForm(split.nonlinear.space, ngs.CoefficientFunction(0.0),
                         ngs.CoefficientFunction(0.0), ngs.dx, step.Get, shift=lambda: None)
+
+
+def test_patch_form_is_the_whole_form_on_the_patch_interior():
+    """The nonlinear part integrated over a patch of elements (PatchForm): on the dofs whose
+    support lies in the patch, gradient and Hessian are the whole form's, and the energy
+    changes by the same amount under a change of those dofs; for a second patch as well
+    (the matrix keeps the whole form's pattern)."""
+    from ngvpf.forms import PatchForm
+    from ngvpf.patch import FrontPatch
+
+    mesh = ngs.Mesh(unit_square.GenerateMesh(maxh=0.08))
+    _, split, x, _ = _setup(mesh, expanded=True, affine=True, shift="right")
+    X = split.space
+    patch = FrontPatch(mesh, X, radius=0.2)
+    pts = np.array([v.point for v in mesh.vertices])
+    pf = PatchForm(split, mesh.ne)
+    whole_r, patch_r = x.CreateVector(), x.CreateVector()
+    for centre in ((0.5, 0.5), (0.3, 0.7)):
+        change = np.maximum(0.0, 1.0 - np.hypot(*(pts - centre).T) / 0.15)
+        elements = patch.elements(change)
+        inner = patch.interior(elements)
+        # some elements, not all; interior dofs of both fields
+        assert 0 < elements.sum() < 0.5 * mesh.ne
+        n_u = X.components[0].ndof
+        assert inner[:n_u].any() and inner[n_u:].any()
+        pf.select(np.flatnonzero(elements), x)
+        split.Apply(x, whole_r)
+        pf.Apply(x, patch_r)
+        a, b = whole_r.FV().NumPy(), patch_r.FV().NumPy()
+        assert np.max(np.abs(a - b)[inner]) <= RTOL * np.max(np.abs(a))
+        # the rows of a dof touching an outside element differ (the test can fail)
+        assert np.max(np.abs(a - b)[~inner]) > 1e-3 * np.max(np.abs(a))
+        split.AssembleLinearization(x)
+        K = _csr_of(split.mat)
+        pf.AssembleLinearization(x)
+        Kp = _csr_of(pf.mat)
+        idx = np.flatnonzero(inner)
+        diff = abs(K[idx][:, idx] - Kp[idx][:, idx]).max()
+        assert diff <= RTOL * abs(K).max()
+        # an energy difference under a change of interior dofs only
+        y = x.CreateVector()
+        y.data = x
+        y.FV().NumPy()[idx] += 0.01 * np.sin(np.arange(idx.size))
+        de_whole = split.Energy(y) - split.Energy(x)
+        de_patch = pf.Energy(y) - pf.Energy(x)
+        assert de_patch == pytest.approx(de_whole, rel=1e-9)
+
+
+def _csr_of(mat):
+    import scipy.sparse as sp
+    vals, cols, ptr = mat.CSR()
+    return sp.csr_matrix((np.array(vals), np.array(cols), np.array(ptr)))
+
+
+def test_front_patch_seeds_and_radius():
+    """Elements whose centroid lies within the radius of a vertex whose change is at least
+    a tenth of the largest; none for no change; bad parameters refused."""
+    from ngvpf.patch import FrontPatch
+
+    mesh = ngs.Mesh(unit_square.GenerateMesh(maxh=0.1))
+    X = ngs.H1(mesh, order=1)
+    patch = FrontPatch(mesh, X, radius=0.25)
+    pts = np.array([v.point for v in mesh.vertices])
+    assert patch.elements(np.zeros(mesh.nv)) is None
+    change = np.zeros(mesh.nv)
+    j = int(np.argmin(np.hypot(*(pts - (0.5, 0.5)).T)))
+    k = int(np.argmin(np.hypot(*(pts - (0.1, 0.1)).T)))
+    change[j], change[k] = 1.0, 0.05            # k is below the seed fraction
+    sel = patch.elements(change)
+    dist = np.hypot(*(patch.centroids - pts[j]).T)
+    assert np.array_equal(sel, dist < 0.25)
+    with pytest.raises(ValueError, match="radius"):
+        FrontPatch(mesh, X, radius=0.0)
+    with pytest.raises(ValueError, match="seed_fraction"):
+        FrontPatch(mesh, X, radius=0.1, seed_fraction=1.5)
