@@ -187,8 +187,10 @@ def _entries(mat):
 
 
 def _csr(mat, n) -> sp.csr_matrix:
-    rows, cols, vals = mat.COO()
-    return sp.csr_matrix((np.asarray(vals), (np.asarray(rows), np.asarray(cols))), shape=(n, n))
+    """The NGSolve sparse matrix ``mat`` (``n`` x ``n``) as a scipy CSR matrix, from its own
+    compressed rows (no sorting of coordinates)."""
+    vals, cols, ptr = mat.CSR()
+    return sp.csr_matrix((np.array(vals), np.array(cols), np.array(ptr)), shape=(n, n))
 
 
 def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, lower: np.ndarray,
@@ -476,9 +478,8 @@ class ProjectedNewton:
         NGSolve's sparse Cholesky on a mask of a few thousand dofs still spends some 25-35 ms
         on the whole matrix, measured on 55k dofs; the extraction is proportional to the
         submatrix)."""
-        vals, cols, ptr = mat.CSR()
         n = mat.height
-        K = sp.csr_matrix((np.asarray(vals), np.asarray(cols), np.asarray(ptr)), shape=(n, n))
+        K = _csr(mat, n)
         idx = np.flatnonzero(mask)
         try:
             lu = spla.splu(K[idx][:, idx].tocsc())

@@ -217,6 +217,29 @@ def test_fixed_pattern_inverse_is_the_masked_inverse():
     assert c.symbolic == before + 2                   # a free d-dof outside: new analysis
 
 
+def test_small_systems_inverse_is_the_masked_inverse():
+    """With ``small_systems`` (the local solve's) the inverse on a mask comes from SuperLU on
+    the extracted submatrix: the same as NGSolve's sparse Cholesky on the mask, zero off it."""
+    import ngsolve as ngs
+
+    m, c, _ = _one_step(3, steps=3)
+    sl = slice(c.offset, c.offset + c.n_d)
+    rng = np.random.default_rng(1)
+    mask = c.free.copy()
+    mask[sl] &= m.d.vec.FV().NumPy() > 1e-8       # the d-dofs where damage grew, and all of u
+    mask[: c.offset] &= rng.random(c.offset) < 0.5
+    r = c.gfx.vec.CreateVector()
+    r.FV().NumPy()[:] = rng.standard_normal(r.size)
+    got, ref = r.CreateVector(), r.CreateVector()
+    c.small_systems = True
+    got.data = c.inverse_on(mask) * r
+    ref.data = c.form.mat.Inverse(ngs.BitArray(mask), inverse="sparsecholesky") * r
+    g, e = got.FV().NumPy(), ref.FV().NumPy()
+    # LU against Cholesky: round-off (1e-9 as in the test above)
+    assert np.max(np.abs(g - e)) <= 1e-9 * np.max(np.abs(e))
+    assert np.all(g[~mask] == 0.0) and np.any(g[mask] != 0.0)
+
+
 def test_factorisation_on_a_fixed_pattern_changes_no_result():
     """The same step with the factorisation following the active set (pattern_rings 0, a new
     analysis at every change) and on the fixed pattern: the same iterates up to round-off,
