@@ -297,7 +297,6 @@ class PatchForm:
         for integrator in self.nonlinear.integrators:
             integrator.SetDefinedOnElements(self.elements)
         self._graph_built = False
-        self.n_selected = n_elements
 
     @property
     def mat(self):
@@ -313,7 +312,6 @@ class PatchForm:
         self.elements.Clear()
         for i in np.asarray(elements, dtype=int):
             self.elements.Set(int(i))
-        self.n_selected = len(elements)
 
     def Energy(self, x) -> float:  # noqa: N802 (the BilinearForm interface)
         return self.nonlinear.Energy(x) + self.split.quadratic_energy(x)

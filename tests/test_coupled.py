@@ -10,6 +10,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "studies"))
 
 
+def _prestretched(tol, local_radius):
+    """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the
+    crack segment), the viscous flow on and a step of dt = 0.05 prepared; the coupled stopping
+    tolerance ``tol``.  Returns the problem, its model and the load."""
+    from cutting import cutting_config
+    from ngvpf.problems.membrane import MembraneProblem
+
+    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol, local_radius=local_radius))
+    p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
+    ubar = cfg.geometry.half_width * (2.2 - 1.0)
+    p.set_load(ubar)
+    p.set_d_boundary(1.0)
+    p.model.set_viscous_mode("evolve", 0.05)
+    p.model.prepare_step(0.05)
+    return p, p.model, ubar
+
+
 def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, tol=1e-10,
               qp_warm=True):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
@@ -18,14 +36,8 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     chords.  ``tol``: the coupled stopping tolerance (1e-10, the cutting runs' until stop 24:
     at their 1e-8 since stop 25 this step takes one or two iterations, too few to show what
     the tests here measure)."""
-    from cutting import cutting_config
-    from ngvpf.problems.membrane import MembraneProblem
-
-    cfg = cutting_config(tau=0.0, quick=True)
     # the global solver alone (no local solve first, which would take its iterations)
-    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol, local_radius=0.0))
-    p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
-    m = p.model
+    p, m, _ = _prestretched(tol, local_radius=0.0)
     c = m._coupled
     c.chord_steps = chord_steps
     c.pattern_rings = pattern_rings
@@ -33,10 +45,6 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     c.qp_warm = qp_warm
     if maxit is not None:                   # Newton iterations of both the coupled solver and
         c.maxit = m.newton.maxit = maxit    # the staggered fallback's u solve
-    p.set_load(cfg.geometry.half_width * (2.2 - 1.0))
-    p.set_d_boundary(1.0)
-    m.set_viscous_mode("evolve", 0.05)
-    m.prepare_step(0.05)
     info = m.staggered_step(0.05)
     for _ in range(steps - 1):              # more steps: the damaged zone and the active set grow
         m.accept()
@@ -391,18 +399,7 @@ def _predicted_step(local_radius):
     dt = 0.05 from d = 0, then a second one from the linear extrapolation of the first (as the
     time stepper starts it): the start point moves d near the tip.  Returns the model and the
     second step's info."""
-    from cutting import cutting_config
-    from ngvpf.problems.membrane import MembraneProblem
-
-    cfg = cutting_config(tau=0.0, quick=True)
-    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=1e-10, local_radius=local_radius))
-    p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
-    m = p.model
-    ubar = cfg.geometry.half_width * (2.2 - 1.0)
-    p.set_load(ubar)
-    p.set_d_boundary(1.0)
-    m.set_viscous_mode("evolve", 0.05)
-    m.prepare_step(0.05)
+    p, m, ubar = _prestretched(1e-10, local_radius)
     m.staggered_step(0.05)
     p.accept()
     p.set_load(ubar, theta=1.0)

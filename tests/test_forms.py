@@ -203,6 +203,7 @@ def test_patch_form_is_the_whole_form_on_the_patch_interior():
     (the matrix keeps the whole form's pattern)."""
     from ngvpf.forms import PatchForm
     from ngvpf.patch import FrontPatch
+    from ngvpf.solvers import _csr
 
     mesh = ngs.Mesh(unit_square.GenerateMesh(maxh=0.08))
     _, split, x, _ = _setup(mesh, expanded=True, affine=True, shift="right")
@@ -227,9 +228,9 @@ def test_patch_form_is_the_whole_form_on_the_patch_interior():
         # the rows of a dof touching an outside element differ (the test can fail)
         assert np.max(np.abs(a - b)[~inner]) > 1e-3 * np.max(np.abs(a))
         split.AssembleLinearization(x)
-        K = _csr_of(split.mat)
+        K = _csr(split.mat, X.ndof)
         pf.AssembleLinearization(x)
-        Kp = _csr_of(pf.mat)
+        Kp = _csr(pf.mat, X.ndof)
         idx = np.flatnonzero(inner)
         diff = abs(K[idx][:, idx] - Kp[idx][:, idx]).max()
         assert diff <= RTOL * abs(K).max()
@@ -240,12 +241,6 @@ def test_patch_form_is_the_whole_form_on_the_patch_interior():
         de_whole = split.Energy(y) - split.Energy(x)
         de_patch = pf.Energy(y) - pf.Energy(x)
         assert de_patch == pytest.approx(de_whole, rel=1e-9)
-
-
-def _csr_of(mat):
-    import scipy.sparse as sp
-    vals, cols, ptr = mat.CSR()
-    return sp.csr_matrix((np.array(vals), np.array(cols), np.array(ptr)))
 
 
 def test_front_patch_seeds_and_radius():
