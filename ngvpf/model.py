@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 import ngsolve as ngs
 
 from . import energies
@@ -335,7 +336,8 @@ class PhaseFieldModel:
         if self.solver.local_radius > 0.0:
             self._patch = FrontPatch(self.mesh, self.X, self.solver.local_radius)
             self._local = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
-                                          self.solver.newton_tol, self.solver.newton_maxit,
+                                          self.solver.local_tol_factor * self.solver.newton_tol,
+                                          self.solver.newton_maxit,
                                           inverse=self.solver.linear_solver,
                                           admissible=self._admissible_x, timers=self.timers,
                                           pattern_rings=self.solver.pattern_rings)
@@ -407,6 +409,24 @@ class PhaseFieldModel:
     def admissible(self, vec) -> bool:
         """No inverted element: the Jacobian is positive at every quadrature point."""
         return bool(np.all(np.isfinite(j := self.jacobians(vec))) and np.min(j) > 0.0)
+
+    def inversion_taper(self, vec, radius: float) -> np.ndarray | None:
+        """Per displacement dof, ``max(0, 1 - r / radius)`` with ``r`` its vertex's distance
+        to the nearest vertex of an element that ``vec`` inverts (``det F <= 0`` or not
+        finite): 1 there, 0 from ``radius`` on, and all zeros when nothing inverts.  For P1
+        membranes; ``None`` for other discretisations (where :meth:`jacobians` is not one
+        value per element)."""
+        if self._p1_edges is None:
+            return None
+        tri, X, _ = self._p1_edges
+        j = self.jacobians(vec)
+        bad = np.unique(tri[~(np.isfinite(j) & (j > 0.0))].ravel())
+        phi = np.zeros(len(X))
+        if bad.size:
+            dist, _ = cKDTree(X[bad]).query(X, distance_upper_bound=radius)
+            near = np.isfinite(dist)
+            phi[near] = 1.0 - dist[near] / radius
+        return np.concatenate([phi, phi])
 
     def jacobians(self, vec) -> np.ndarray:
         """``det F`` of the displacement vector ``vec``: at the quadrature points, or for P1

@@ -328,6 +328,13 @@ class Solver(_Params):
         the elements within this distance (in ``l_f``) of the damage front, the others fixed
         (:meth:`~ngvpf.model.PhaseFieldModel.solve_coupled`); ``0`` switches it off.  In
         ``[0, 100]``.  The solution does not depend on it, only the work.
+    local_tol_factor : float
+        The local solve stops at ``local_tol_factor * newton_tol`` (the same test as the
+        global one).  It only moves the global solve's start point, which that solve's Newton
+        step then takes the rest of the way; in ``[1, 1e6]``.  At 100 (the default) against 1,
+        viscous cutting, structured band 0.125, a = 31 -> 33: 2.33 local iterations per step
+        instead of 2.93, the same 1.20 global ones, the crack's time 4e-7 apart; at 1e4 the
+        global ones grew to 1.53 (stop 30).
     time_scheme : str
         ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
         paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
@@ -393,6 +400,7 @@ class Solver(_Params):
     linear_solver: str = "sparsecholesky"
     pattern_rings: int = 3
     local_radius: float = 0.0
+    local_tol_factor: float = 100.0
     time_scheme: str = "euler"
     predictor: bool = True
     predictor_d_max: float = 1.0
@@ -448,6 +456,8 @@ class Solver(_Params):
                                              lo_open=True, allow_inf=False))
         _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
         _set(self, "local_radius", check_real(o, "local_radius", self.local_radius, 0.0, 100.0))
+        _set(self, "local_tol_factor", check_real(o, "local_tol_factor", self.local_tol_factor,
+                                                  1.0, 1e6))
         _set(self, "linear_solver", check_choice(o, "linear_solver", self.linear_solver,
                                                  {"sparsecholesky", "umfpack", "pardiso"}))
 

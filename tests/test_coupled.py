@@ -425,3 +425,57 @@ def test_local_solve_moves_the_start_not_the_solution():
     du = np.max(np.abs(m0.u.vec.FV().NumPy() - m1.u.vec.FV().NumPy()))
     assert dd < 1e-5 and du < 1e-4
     assert np.max(m1.d.vec.FV().NumPy() - m1.d_n.vec.FV().NumPy()) > 0.01
+
+
+def test_predictor_is_shortened_only_around_the_inverted_elements():
+    """P1 membrane: an extrapolated start ``u_n + theta (u_n - u_(n-1))`` that inverts elements
+    is shortened around them only: ``theta`` halved at their vertices and tapered back to the
+    full value at ``PREDICTOR_TAPER`` from them (``PhaseFieldModel.inversion_taper``), the rest
+    of the field extrapolated in full.  The previous increment is a smooth field plus a jump of
+    one interior vertex by 2.5 times its shortest edge, which inverts its elements at
+    ``theta = 1``; the halving of the whole field (the bar's, and the membrane's before stop
+    30) would move the far field by half its extrapolation instead."""
+    from ngvpf.problems.base import LoadedProblem
+
+    p, m, ubar = _prestretched(1e-8, 0.0)
+    tri, X, _ = m._p1_edges
+    nv = len(X)
+    free = np.array(list(m.V.FreeDofs()), dtype=bool)
+    centre = 0.5 * (X.min(axis=0) + X.max(axis=0))
+    order = np.argsort(np.hypot(*(X - centre).T))
+    v0 = int(next(v for v in order if free[v] and free[nv + v]))
+    edges = X[tri[(tri == v0).any(axis=1)]].reshape(-1, 2) - X[v0]
+    h0 = np.min(np.hypot(*edges[np.hypot(*edges.T) > 0].T))
+    delta = np.concatenate([1e-3 * X[:, 0], -1e-3 * X[:, 1]])
+    delta[v0] += 2.5 * h0
+    delta[~free] = 0.0
+    m.u_n.vec.data = m.u.vec
+    p.ubar_n = p.ubar_prev = p.ubar = ubar
+    start = m.u_n.vec.FV().NumPy().copy()
+    p._u_prev.FV().NumPy()[:] = start - delta
+
+    # the taper of the full extrapolation: 1 at the inverted elements' vertices, falling
+    # linearly with the distance to them to 0 at the radius (brute force here)
+    full = m.u.vec.CreateVector()
+    full.FV().NumPy()[:] = start + delta
+    j = m.jacobians(full)
+    assert not m.admissible(full)
+    bad = np.unique(tri[j <= 0.0].ravel())
+    assert v0 in bad
+    R = LoadedProblem.PREDICTOR_TAPER
+    dist = np.min(np.hypot(X[:, None, 0] - X[None, bad, 0], X[:, None, 1] - X[None, bad, 1]),
+                  axis=1)
+    phi = np.maximum(0.0, 1.0 - dist / R)
+    assert np.allclose(m.inversion_taper(full, R), np.concatenate([phi, phi]), atol=1e-12)
+    assert not np.any(m.inversion_taper(m.u_n.vec, R))          # nothing inverted
+
+    theta_used = p.set_load(ubar, theta=1.0)
+    u = m.u.vec.FV().NumPy()
+    assert m.admissible(m.u.vec)
+    assert 0.0 < theta_used <= 0.5
+    # far from the inverted elements (of every attempt: within 2 R of v0 here) the full
+    # extrapolation; at v0 at most half of it
+    far = np.concatenate([dist > 2 * R] * 2) & free
+    assert far.sum() > 0.5 * free.sum()
+    assert np.allclose(u[far], (start + delta)[far], rtol=0, atol=1e-14)
+    assert (u[v0] - start[v0]) <= 0.5 * delta[v0] + 1e-14

@@ -45,6 +45,10 @@ def test_other_parameters_reject_bad_values():
                        match=r"Solver.local_radius = -0.5 is out of range; allowed range "
                              r"\[0.0, 100.0\]"):
         Solver(local_radius=-0.5)
+    with pytest.raises(ParameterError,
+                       match=r"Solver.local_tol_factor = 0.5 is out of range; allowed range "
+                             r"\[1.0, 1000000.0\]"):
+        Solver(local_tol_factor=0.5)
     with pytest.raises(ParameterError, match=r"Solver.snap_after_cuts = -1 is out of range"):
         Solver(snap_after_cuts=-1)
     with pytest.raises(ParameterError, match=r"BarLoading.rate = -0.1 is out of range"):

@@ -22,6 +22,8 @@ class LoadedProblem:
 
     #: halvings of the predictor's ``theta`` tried before the step starts without it
     PREDICTOR_HALVINGS = 4
+    #: distance (mesh units) over which a shortened predictor returns to the full ``theta``
+    PREDICTOR_TAPER = 1.0
 
     def set_load(self, ubar: float, theta: float = 0.0, d_max: float = 1.0,
                  rho: float | None = None) -> float:
@@ -36,13 +38,21 @@ class LoadedProblem:
 
         An extrapolated start of ``u`` that inverts an element (near the crack tip, where the
         broken column is squeezed, the previous increment can be large) is not a start point
-        a Newton method can leave: every step from it is inadmissible.  ``u``'s ``theta`` is
-        halved up to :data:`PREDICTOR_HALVINGS` times until the start is admissible, and
-        dropped otherwise.  ``d`` is extrapolated with the full ``theta`` all the same: its
+        a Newton method can leave: every step from it is inadmissible.  Where the model can
+        say which elements invert (P1 membranes,
+        :meth:`~ngvpf.model.PhaseFieldModel.inversion_taper`), ``u``'s ``theta`` is first
+        halved at the vertices of those elements only, tapered back to the full ``theta`` at
+        :data:`PREDICTOR_TAPER` from them, up to :data:`PREDICTOR_HALVINGS` times, keeping
+        the rest of the extrapolation; then (or for other discretisations)
+        halved for the whole field up to :data:`PREDICTOR_HALVINGS` times until the start is
+        admissible, and dropped otherwise.  (Viscous cutting, structured band 0.125, a = 31 ->
+        33: every other step inverted an element at the full ``theta``, and the halving of
+        the whole field left the predictor's error within 3 of the tip 2.8 times that of the
+        steps in between; stop 30.)  ``d`` is extrapolated with the full ``theta`` all the same: its
         bounds keep it admissible, and it is the better start (viscous cutting run,
         structured band 0.177, a in [25, 31]: 1.92 Newton iterations per step against 2.08
-        with ``d`` at the shortened ``theta``, stop 27).  Returns the ``theta`` used for
-        ``u``."""
+        with ``d`` at the shortened ``theta``, stop 27).  Returns the smallest ``theta`` used
+        for ``u`` (at any dof)."""
         m = self.model
         u = m.u.vec
         u.data = m.u_n.vec + (ubar - self.ubar_n) * self.shape.vec
@@ -56,11 +66,27 @@ class LoadedProblem:
         self._u_extra.data = m.u_n.vec - self._u_prev
         self._u_extra.data -= (self.ubar_n - self.ubar_prev) * self.shape.vec
         m.predict_damage(theta, d_max, rho)
-        for _ in range(self.PREDICTOR_HALVINGS + 1):
+        u.data = self._u_start + theta * self._u_extra
+        if m.admissible(u):
+            return theta
+        # shortened around the elements that invert only: theta per dof, halved at their
+        # vertices and tapered to the full theta at PREDICTOR_TAPER from them
+        start, extra, ua = (v.FV().NumPy() for v in (self._u_start, self._u_extra, u))
+        phi = None
+        for k in range(1, self.PREDICTOR_HALVINGS + 1):
+            taper = m.inversion_taper(u, self.PREDICTOR_TAPER)
+            if taper is None:
+                break
+            phi = taper if phi is None else np.maximum(phi, taper)
+            weight = theta * (1.0 - (1.0 - 0.5 ** k) * phi)
+            ua[:] = start + weight * extra
+            if m.admissible(u):
+                return float(weight.min())
+        for _ in range(self.PREDICTOR_HALVINGS):
+            theta *= 0.5
             u.data = self._u_start + theta * self._u_extra
             if m.admissible(u):
                 return theta
-            theta *= 0.5
         u.data = self._u_start
         return 0.0
 
