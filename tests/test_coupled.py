@@ -473,8 +473,8 @@ def test_predictor_is_shortened_only_around_the_inverted_elements():
     u = m.u.vec.FV().NumPy()
     assert m.admissible(m.u.vec)
     assert 0.0 < theta_used <= 0.5
-    # far from the inverted elements (of every attempt: within 2 R of v0 here) the full
-    # extrapolation; at v0 at most half of it
+    # the full extrapolation at more than 2 R from the first attempt's inverted elements
+    # (beyond every attempt's taper: here all of them touch v0); at v0 at most half of it
     far = np.concatenate([dist > 2 * R] * 2) & free
     assert far.sum() > 0.5 * free.sum()
     assert np.allclose(u[far], (start + delta)[far], rtol=0, atol=1e-14)

@@ -43,12 +43,12 @@ class LoadedProblem:
         :meth:`~ngvpf.model.PhaseFieldModel.inversion_taper`), ``u``'s ``theta`` is first
         halved at the vertices of those elements only, tapered back to the full ``theta`` at
         :data:`PREDICTOR_TAPER` from them, up to :data:`PREDICTOR_HALVINGS` times, keeping
-        the rest of the extrapolation; then (or for other discretisations)
-        halved for the whole field up to :data:`PREDICTOR_HALVINGS` times until the start is
-        admissible, and dropped otherwise.  (Viscous cutting, structured band 0.125, a = 31 ->
-        33: every other step inverted an element at the full ``theta``, and the halving of
-        the whole field left the predictor's error within 3 of the tip 2.8 times that of the
-        steps in between; stop 30.)  ``d`` is extrapolated with the full ``theta`` all the same: its
+        the rest of the extrapolation; then (or for other discretisations) halved for the
+        whole field up to :data:`PREDICTOR_HALVINGS` times until the start is admissible,
+        and dropped otherwise.  (Viscous cutting, structured band 0.125, a = 31 -> 33: every
+        other step inverted an element at the full ``theta``, and the halving of the whole
+        field left the predictor's error within 3 of the tip 2.8 times that of the steps in
+        between; stop 30.)  ``d`` is extrapolated with the full ``theta`` all the same: its
         bounds keep it admissible, and it is the better start (viscous cutting run,
         structured band 0.177, a in [25, 31]: 1.92 Newton iterations per step against 2.08
         with ``d`` at the shortened ``theta``, stop 27).  Returns the smallest ``theta`` used
