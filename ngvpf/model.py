@@ -68,7 +68,9 @@ class StepInfo:
     decrement: float = 0.0
     coupled_fallback: bool = False
     #: work of the coupled solve (:class:`~ngvpf.solvers.CoupledInfo`): factorisations,
-    #: halvings, short_steps, chords, negative_curvature; empty for a staggered step
+    #: halvings, short_steps, chords, negative_curvature, local_iterations, local_failures;
+    #: after a fallback to the alternation those of the failed coupled solve; empty for a
+    #: staggered step
     coupled_work: dict = field(default_factory=dict)
 
 
@@ -372,7 +374,12 @@ class PhaseFieldModel:
         ``local_failures``)."""
         c = self.coupled_solver()
         local_its, local_failed = self._solve_local(lower) if self._local is not None else (0, 0)
-        info = c.solve(lower, self._upper)
+        try:
+            info = c.solve(lower, self._upper)
+        except SolverError as err:
+            # the work done before the failure, for the step's history (the fallback's row)
+            err.work = {**c.work, "local_iterations": local_its, "local_failures": local_failed}
+            raise
         info.local_iterations, info.local_failures = local_its, local_failed
         self.u.vec.data = self.x.components[0].vec
         self.d.vec.data = self.x.components[1].vec
@@ -592,8 +599,9 @@ class PhaseFieldModel:
                 return self._finish_step(info, lower)
             except SolverError as err:
                 # indefinite or stalled: redo the step with the alternation; if that fails too,
-                # its error names both failures
+                # its error names both failures.  The failed solve's work stays in the row.
                 info.coupled_fallback = True
+                info.coupled_work = dict(err.work or {})
                 self.u.vec.data = self.u_start
                 self.d.vec.data = self.d_start
                 try:

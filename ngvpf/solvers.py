@@ -23,6 +23,8 @@ class SolverError(RuntimeError):
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason = reason
         self.detail = detail
+        #: work counts of the failed solve (:data:`COUPLED_WORK`), where the solver kept them
+        self.work: dict | None = None
 
 
 @dataclass
@@ -635,9 +637,16 @@ class ProjectedNewton:
         if self.admissible is None or self.admissible(trial):
             x.data = trial
 
+    @property
+    def work(self) -> dict:
+        """The work counts (:data:`COUPLED_WORK`) of the last solve, also of one that
+        failed."""
+        return dict(self._work)
+
     def solve(self, lower: np.ndarray, upper: np.ndarray) -> CoupledInfo:
         form, x, r, trial = self.form, self.gfx.vec, self.r, self.trial
         sv, Ks = self.p, self._Ks
+        work = self._work = dict.fromkeys(self._work, 0)
         sl = slice(self.offset, self.offset + self.n_d)
         fd = self.free[sl]
         self._project(x, lower, upper)
@@ -646,7 +655,6 @@ class ProjectedNewton:
             raise SolverError("non-finite energy", "at the coupled Newton start point")
         dec = math.inf
         r_at_x = False                # r already holds the gradient at x (end of an iteration)
-        work = self._work = dict.fromkeys(self._work, 0)
         for it in range(1, self.maxit + 1):
             t0 = time.perf_counter()
             form.AssembleLinearization(x)

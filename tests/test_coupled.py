@@ -345,6 +345,26 @@ def test_failed_fallback_names_the_coupled_failure():
     assert "coupled: 1 iterations" in str(err.value)
 
 
+def test_a_fallback_keeps_the_failed_coupled_solves_work():
+    """A step whose coupled solve fails and which the alternation then solves keeps the failed
+    solve's work in its history columns (``StepInfo.coupled_work``), local solve included; they
+    were zeros until stop 31.  The second, predicted step of ``_predicted_step`` with a local
+    solve first and the global one allowed a single iteration without chords (measured: one
+    local iteration, one factorisation, then 6 alternations)."""
+    p, m, ubar = _prestretched(1e-10, 1.0)
+    m.staggered_step(0.05)
+    p.accept()
+    p.set_load(ubar, theta=1.0)
+    c = m._coupled
+    c.maxit, c.chord_steps = 1, 0
+    info = m.staggered_step(0.05, dt_prev=0.05)
+    assert info.coupled_fallback and info.staggered > 0
+    assert info.coupled_work["factorisations"] >= 1
+    assert info.coupled_work["local_iterations"] >= 1
+    assert info.coupled_work == {**c.work, "local_iterations": info.coupled_work[
+        "local_iterations"], "local_failures": 0}
+
+
 def _double_well_solver(negative_curvature):
     """ProjectedNewton on ``E(u, d) = int (u^2 - 1)^2 + (d - 0.3)^2/2`` over the unit square
     (P1 u and d, d in [0, 1]), started at u = 0.1, d = 0.3: there the u-block of the Hessian,
