@@ -282,19 +282,40 @@ def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200
     return RunResult(summary, r.stepper.history, r.case, r.stepper)
 
 
+def ngsolve_threads() -> int:
+    """The number of threads NGSolve's task manager starts with (``ngs.GetNumThreads()``
+    says 1 outside a task manager, whatever that number is): all cores, ``$NGS_NUM_THREADS``
+    or what ``ngs.SetNumThreads`` last set.  Enters a task manager for a moment (5 ms)."""
+    with ngs.TaskManager():
+        return ngs.GetNumThreads()
+
+
 def task_manager(threads=None):
     """NGSolve's task manager with ``threads`` threads (default: ``$NGVPF_THREADS`` or all
-    cores), or no context for ``threads = 1``."""
+    cores), or no task manager for ``threads = 1``.
+
+    Either way NGSolve's thread count is set to ``threads`` for the duration and restored
+    after.  For one thread that matters: without a task manager, NGSolve's sparse Cholesky
+    factorisation starts one of its own with the default count (all cores), and beside another
+    busy process (a sweep with one run per core) its threads wait for each other: the
+    factorisation of a 500-dof 1D matrix took 33 ms against 0.5 ms, and the quick bar run
+    (``bar_rupture --quick``, e0 tau_v = 0.1) 89 s against 8 s (``bench/threads.py``;
+    stop 31)."""
     n = threads if threads is not None else int(os.environ.get("NGVPF_THREADS",
                                                                os.cpu_count() or 1))
-    if n <= 1:
-        return contextlib.nullcontext()
 
     @contextlib.contextmanager
     def ctx():
-        ngs.SetNumThreads(n)
-        with ngs.TaskManager():
-            yield
+        before = ngsolve_threads()
+        ngs.SetNumThreads(max(int(n), 1))
+        try:
+            if n <= 1:
+                yield
+            else:
+                with ngs.TaskManager():
+                    yield
+        finally:
+            ngs.SetNumThreads(before)
     return ctx()
 
 

@@ -138,7 +138,10 @@ class Stepper:
         # energy gain: a negative residual is checked as in any step).  Not in a phase whose
         # balance is not checked: energy enters there by prescribed damage, and the residual
         # is not the snap's alone.
-        snapped = info.coupled_work.get("negative_curvature", 0) and phase.check_balance
+        # (a step redone by the alternation after a failed coupled solve is not a snap: the
+        # failed solve's counts are in its row, its iterate is not the step's)
+        snapped = (info.coupled_work.get("negative_curvature", 0) and not info.coupled_fallback
+                   and phase.check_balance)
         d_snap = max(de, 0.0) if snapped else 0.0
         de -= d_snap
         scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])

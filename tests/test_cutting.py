@@ -454,12 +454,16 @@ def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
     assert len(rows) >= 5
 
 
-def test_a_step_may_snap_only_after_it_was_cut(monkeypatch):
+@pytest.mark.parametrize("fallback", [False, True])
+def test_a_step_may_snap_only_after_it_was_cut(monkeypatch, fallback):
     """A step whose coupled Hessian is indefinite is cut ``snap_after_cuts`` times (default 2)
     before its solve may leave the point of negative curvature; the energy such a step
     releases, the positive part of its balance residual, is booked as ``D_snap`` and not as an
     error.  The first propagation step is made to fail on negative curvature unless allowed,
-    and its allowed solve is reported as having left negative curvature once."""
+    and its allowed solve is reported as having left negative curvature once.  ``fallback``:
+    the allowed solve is reported as a coupled solve that left negative curvature, failed and
+    was redone by the alternation; the row keeps the count (the work was done), but the step
+    is not a snap: nothing is booked as ``D_snap``, the residual stays in the balance."""
     import sys
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
     from cutting import cutting_config
@@ -476,6 +480,7 @@ def test_a_step_may_snap_only_after_it_was_cut(monkeypatch):
                 raise SolverError("indefinite coupled Hessian", "test")
             info = step(self, dt, damage, dt_prev, negative_curvature)
             info.coupled_work["negative_curvature"] = 1
+            info.coupled_fallback = fallback
             return info
         return step(self, dt, damage, dt_prev, negative_curvature)
 
@@ -494,6 +499,13 @@ def test_a_step_may_snap_only_after_it_was_cut(monkeypatch):
     # step's residual goes to D_snap if positive, to the balance if not
     residual = first["W_ext"] - (first["E_stored"] - before["E_stored"]) - first["W_frac"] \
         - first["D_v"] - first["D_d"]
+    assert first["coupled_fallback"] == int(fallback)
+    if fallback:
+        assert first["D_snap"] == 0.0
+        assert first["balance"] == pytest.approx(residual, abs=1e-12)
+        assert res.summary["snap_energy"] == 0.0 and res.summary["snap_steps"] == 0
+        return
+    assert residual > 0.0        # (else the snap's booking below would not be seen)
     assert first["D_snap"] == pytest.approx(max(residual, 0.0), abs=1e-12)
     assert first["balance"] == pytest.approx(min(residual, 0.0), abs=1e-12)
     assert all(r["D_snap"] == first["D_snap"] for r in hist[k + 1:])

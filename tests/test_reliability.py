@@ -254,3 +254,27 @@ def test_a_resumed_history_gains_the_columns_its_header_lacks(tmp_path):
     again.append({"step": 5, "t": 2.5, "newton": 2})
     again.close()
     assert path.read_text() == before + "5,2.5,2\n"
+
+
+def test_task_manager_sets_ngsolves_thread_count_and_restores_it():
+    """``run(threads=1)`` runs without a task manager, and NGSolve's sparse Cholesky then starts
+    one of its own with NGSolve's thread count: that count must be 1 for the run (beside busy
+    cores a factorisation with more threads waited for them: 33 ms against 0.5 ms for 500
+    dofs, ``bench/threads.py``), the requested count with threads, and what it was after.
+    Until stop 31 a one-thread run left it at the default (all cores)."""
+    import ngsolve as ngs
+    from ngvpf.runner import ngsolve_threads, task_manager
+
+    before = ngsolve_threads()
+    try:
+        ngs.SetNumThreads(3)
+        assert ngsolve_threads() == 3
+        with task_manager(1):
+            assert ngs.GetNumThreads() == 1         # no task manager active
+            assert ngsolve_threads() == 1           # what a factorisation's own one starts
+        assert ngsolve_threads() == 3
+        with task_manager(2):
+            assert ngs.GetNumThreads() == 2         # active, with the count asked for
+        assert ngsolve_threads() == 3
+    finally:
+        ngs.SetNumThreads(before)

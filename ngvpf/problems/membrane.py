@@ -492,9 +492,11 @@ class CuttingCase:
         out["energy_released"] = released
         out["energy_balance_residual"] = led.residual
         out["energy_balance_error"] = abs(led.residual) / released if released > 0 else math.nan
-        # released by instabilities (Solver.snap), in how many steps
+        # released by instabilities (Solver.snap), in how many steps (not those redone by the
+        # alternation, whose row counts the failed coupled solve's work)
         out["snap_energy"] = led.D_snap
-        out["snap_steps"] = sum(1 for r in rows if r.get("coupled_negative_curvature", 0))
+        out["snap_steps"] = sum(1 for r in rows if r.get("coupled_negative_curvature", 0)
+                                and not r.get("coupled_fallback", 0))
         if out["arrested"]:
             out.update(steady_speed=0.0, tearing_energy=None, tearing_energy_viscous=None,
                        tearing_energy_fracture=None, phases=None)
