@@ -1,11 +1,18 @@
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# one thread for the runs the tests make, the study scripts they start included (the default of
+# ngvpf.runner.task_manager), and for NGSolve's own task managers in the tests that call the
+# model directly: beside a busy core, more threads wait for each other (bench/threads.py: the
+# quick bar study's first case 102 s against 12 s).  Tests that ask for threads still get them.
+os.environ.setdefault("NGVPF_THREADS", "1")
 
 import numpy as np
 import ngsolve as ngs
 import pytest
 from netgen.occ import OCCGeometry, Rectangle, X, Y
+
+ngs.SetNumThreads(1)
 
 
 @pytest.fixture(scope="session")
