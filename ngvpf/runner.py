@@ -298,8 +298,8 @@ def task_manager(threads=None):
     after.  For one thread that matters: without a task manager, NGSolve's sparse Cholesky
     factorisation starts one of its own with the default count (all cores), and beside another
     busy process (a sweep with one run per core) its threads wait for each other: the
-    factorisation of a 500-dof 1D matrix took 33 ms against 0.5 ms, and the quick bar run
-    (``bar_rupture --quick``, e0 tau_v = 0.1) 89 s against 8 s (``bench/threads.py``;
+    factorisation of a 500-dof 1D matrix took 28 ms against 0.44 ms, and the quick bar run
+    (``bar_rupture --quick``, e0 tau_v = 0.1) 102 s against 12 s (``bench/threads.py``,
     stop 31)."""
     n = threads if threads is not None else int(os.environ.get("NGVPF_THREADS",
                                                                os.cpu_count() or 1))

@@ -361,8 +361,9 @@ def test_a_fallback_keeps_the_failed_coupled_solves_work():
     assert info.coupled_fallback and info.staggered > 0
     assert info.coupled_work["factorisations"] >= 1
     assert info.coupled_work["local_iterations"] >= 1
-    assert info.coupled_work == {**c.work, "local_iterations": info.coupled_work[
-        "local_iterations"], "local_failures": 0}
+    # the rest are the global solve's own counts
+    local = {"local_iterations": info.coupled_work["local_iterations"], "local_failures": 0}
+    assert info.coupled_work == {**c.work, **local}
 
 
 def _double_well_solver(negative_curvature):

@@ -259,7 +259,7 @@ def test_a_resumed_history_gains_the_columns_its_header_lacks(tmp_path):
 def test_task_manager_sets_ngsolves_thread_count_and_restores_it():
     """``run(threads=1)`` runs without a task manager, and NGSolve's sparse Cholesky then starts
     one of its own with NGSolve's thread count: that count must be 1 for the run (beside busy
-    cores a factorisation with more threads waited for them: 33 ms against 0.5 ms for 500
+    cores a factorisation with more threads waited for them: 28 ms against 0.44 ms for 500
     dofs, ``bench/threads.py``), the requested count with threads, and what it was after.
     Until stop 31 a one-thread run left it at the default (all cores)."""
     import ngsolve as ngs
