@@ -205,3 +205,19 @@ def test_scaling_steps_quick_runs_and_reuses(tmp_path):
     two = subprocess.run(cmd[:5] + ["0.25,0.2"] + cmd[6:], cwd=ROOT, capture_output=True,
                          text=True, timeout=60)
     assert two.returncode != 0 and "at least three distinct band sizes" in two.stderr
+
+
+def test_bench_threads_times_both_thread_counts():
+    """``bench/threads.py`` (a smoke run: no busy cores, one repetition) times the
+    factorisation of both matrices with NGSolve's default thread count and with one; a bad
+    option is refused by name."""
+    cmd = [sys.executable, str(ROOT / "bench" / "threads.py"), "--busy", "0", "--repeat", "1"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [s for s in proc.stdout.splitlines() if s.startswith("factorisation")]
+    assert len(lines) == 2
+    assert "1d P1, 501 dofs" in lines[0] and "2d P1" in lines[1]
+    assert all(" ms with 1 (x" in s for s in lines)
+    bad = subprocess.run(cmd[:2] + ["--repeat", "0"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode != 0 and "--repeat" in bad.stderr
