@@ -70,7 +70,7 @@ def _bar_run(threads_setting):
     from bar_rupture import rupture_config
     from ngvpf.runner import Run
 
-    before = ngs.GetNumThreads()
+    before = ngsolve_threads()       # (ngs.GetNumThreads() says 1 outside a task manager)
     if threads_setting is not None:
         ngs.SetNumThreads(threads_setting)
     try:
