@@ -34,10 +34,15 @@ SPEC_KINDS = {"bar": BarGeometry, "membrane": MembraneGeometry}
 # specimen specs (geometries/*.toml)
 # ---------------------------------------------------------------------------------------------
 def geometries_dir() -> Path:
-    """Where named specs are looked up: ``$NGVPF_GEOMETRIES`` or the repository's
-    ``geometries/`` (beside the package, as in a clone with ``pip install -e .``)."""
+    """Where named specs are looked up: ``$NGVPF_GEOMETRIES``, else the specs installed with
+    the package (``ngvpf/geometries/``, what a wheel holds), else the repository's
+    ``geometries/`` beside the package (a clone with ``pip install -e .``)."""
     env = os.environ.get("NGVPF_GEOMETRIES")
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "geometries"
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parent
+    installed = here / "geometries"
+    return installed if installed.is_dir() else here.parent / "geometries"
 
 
 def spec_names() -> list[str]:

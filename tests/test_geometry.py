@@ -108,3 +108,48 @@ def test_the_cutting_study_takes_its_specimen_from_a_spec(tmp_path):
     # a bar is no specimen for a cutting run
     with pytest.raises(ParameterError, match="geometry"):
         cutting_config(specimen="bar")
+
+
+@pytest.mark.slow
+def test_an_installed_wheel_holds_the_package_and_finds_its_specs(tmp_path):
+    # pip install of the repository (not -e) must carry geometries/, or every named spec is
+    # missing.  Built from a copy, so that the clone gets no build/ directory; ~20 s (pip
+    # fetches setuptools for the isolated build).
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(root / name, src / name)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(root / "ngvpf", src / "ngvpf", ignore=ignore)
+    shutil.copytree(root / "geometries", src / "geometries", ignore=ignore)
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run(pip + ["wheel", "--no-deps", "-w", str(tmp_path / "dist"), str(src)],
+                   check=True, timeout=600)
+    wheel, = (tmp_path / "dist").glob("ngvpf-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    # every module of the package (a new subpackage must be listed in pyproject's packages)
+    modules = {p.relative_to(root).as_posix() for p in (root / "ngvpf").rglob("*.py")
+               if "__pycache__" not in p.parts}
+    specs = {f"ngvpf/geometries/{n}.toml" for n in SHIPPED}
+    assert modules | specs <= names, sorted(modules | specs - names)
+
+    site = tmp_path / "site"
+    subprocess.run(pip + ["install", "--no-deps", "--target", str(site), str(wheel)],
+                   check=True, timeout=600)
+    env = {k: v for k, v in os.environ.items() if k != "NGVPF_GEOMETRIES"}
+    env["PYTHONPATH"] = str(site)
+    out = subprocess.run(
+        [sys.executable, "-c", "import ngvpf.geometry as g; print(g.geometries_dir()); "
+         "print(' '.join(g.spec_names())); print(type(g.geometry_spec('bar')).__name__)"],
+        cwd=tmp_path, env=env, check=True, capture_output=True, text=True, timeout=300)
+    where, found, kind = out.stdout.split("\n")[:3]
+    assert Path(where) == site / "ngvpf" / "geometries"
+    assert set(found.split()) == set(SHIPPED) and kind == "BarGeometry"
