@@ -1,4 +1,11 @@
 """The specimen specs of ``geometries/`` and their loader :func:`ngvpf.geometry.geometry_spec`."""
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
 import pytest
 
 from ngvpf.geometry import geometries_dir, geometry_spec, membrane_mesh, spec_names
@@ -91,8 +98,6 @@ def test_the_reduced_specimen_meshes_with_its_named_boundaries(tmp_path, monkeyp
 
 
 def test_the_cutting_study_takes_its_specimen_from_a_spec(tmp_path):
-    import sys
-    from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
     from cutting import cutting_config
     assert cutting_config().geometry == geometry_spec("pure_shear")
@@ -115,13 +120,6 @@ def test_an_installed_wheel_holds_the_package_and_finds_its_specs(tmp_path):
     # pip install of the repository (not -e) must carry geometries/, or every named spec is
     # missing.  Built from a copy, so that the clone gets no build/ directory; ~20 s (pip
     # fetches setuptools for the isolated build).
-    import os
-    import shutil
-    import subprocess
-    import sys
-    import zipfile
-    from pathlib import Path
-
     root = Path(__file__).resolve().parents[1]
     src = tmp_path / "src"
     src.mkdir()
