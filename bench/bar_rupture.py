@@ -2,7 +2,7 @@
 
 Prints, per rate and in total: wall time, steps, staggered iterations per step, Newton
 iterations (Hessian assemblies) per step, time split (assembly, factorisation and solves,
-Cv update, damage step), peak memory.  Target (issue 2): the whole study in under 60 s on a
+Cv update, damage step), peak memory.  The target: the whole study in under 60 s on a
 2-core machine.  Run it a few times on a shared machine and quote the median.
 
     OPENBLAS_NUM_THREADS=1 python bench/bar_rupture.py [--repeat N] [--threads T]
@@ -13,22 +13,18 @@ import argparse
 import os
 import resource
 import statistics
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 
-from bar_rupture import configs  # noqa: E402
-from ngvpf.runner import run  # noqa: E402
+from ngvpf.runner import run
+from ngvpf.studies.bar import RUPTURE
 
 
 def once(threads):
     rows = []
     t0 = time.perf_counter()
-    for name, cfg in configs(quick=False).items():
+    for name, cfg in RUPTURE.cases(False, {}, **RUPTURE.axis_values(False)).items():
         t1 = time.perf_counter()
         res = run(cfg, None, threads=threads)
         h = res.history

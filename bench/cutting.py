@@ -40,46 +40,34 @@ import argparse
 import multiprocessing as mp
 import os
 import queue
-import sys
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from ngvpf import results
+from ngvpf.runner import performance
+from ngvpf.studies.cutting import cutting, cutting_paper
+from ngvpf.studies.cutting_convergence import table_limits
+from ngvpf.sweep import finished_run
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "studies"))
+#: the measured speeds (validation/README.md)
+SPEED_TABLE = ROOT / "validation" / "cutting_speeds.csv"
 
-from cutting import cutting_config  # noqa: E402
-from cutting_tau_beta import case_name  # noqa: E402
-from ngvpf import results  # noqa: E402
-from ngvpf.problems.membrane import band_reference  # noqa: E402
-from ngvpf.runner import performance  # noqa: E402
-from ngvpf.study import finished_run  # noqa: E402
-
-#: the paper's Appendix: tol_u = tol_d = 1e-3 on the rates |u^j - u^(j-1)|/dt and
-#: |d^j - d^(j-1)|/dt, i.e. 1e-3 dt on the changes; the step dt = 0.04 of MODEL.md section 8
-PAPER_DT = 0.04
-PAPER_FAITHFUL = {"band_h": 0.1, "band_mesh": "free", "dt": PAPER_DT, "scheme": "staggered",
-                  "time_scheme": "euler",
-                  "viscous_scheme": "rk5", "stagger_tol": 1e-3 * PAPER_DT,
-                  "cv_tol": 1e-3 * PAPER_DT,
-                  # not the paper's: back to dt after a cut; no per-step energy check
-                  "dt_grow": 2.0, "balance_tol": 1.0,
-                  # no local solve (the coupled scheme's; inert in the staggered one)
-                  "local_radius": 0.0}
-
-#: name -> (description, changes of cutting_config)
+#: name -> (description, arguments of ngvpf.studies.cutting.cutting, or "paper" for
+#: ngvpf.studies.cutting.cutting_paper)
 CONFIGS = {
     "default": ("default: P1, structured band of rectangles 0.25 along x 0.154 across, "
                 "coupled, BDF2, adaptive dt", {}),
-    "free": ("netgen's band h 0.25 (the default until stop 23): P1, coupled, BDF2, adaptive dt",
-             {"band_mesh": "free"}),
+    "free": ("netgen's band h 0.25: P1, coupled, BDF2, adaptive dt", {"band_mesh": "free"}),
     "following": ("default with the factorisation pattern following the active set "
                   "(pattern_rings 0: a new symbolic analysis at every change)",
-                  {"pattern_rings": 0}),
+                  {"solver": {"scheme": {"pattern_rings": 0}}}),
     "global": ("default without the local solve at the damage front before each coupled "
-               "solve (Solver.local_radius 0, the default until stop 28)", {"local_radius": 0.0}),
+               "solve (scheme.local_radius 0)", {"solver": {"scheme": {"local_radius": 0.0}}}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
-                    "(Solver.predictor_d_max 0)", {"predictor_d_max": 0.0}),
+                    "(scheme.predictor_d_max 0)",
+                    {"solver": {"scheme": {"predictor_d_max": 0.0}}}),
     "p2": ("P2 displacements (d stays P1) on netgen's band h 0.25, coupled, BDF2, adaptive "
            "dt", {"order": 2, "band_mesh": "free"}),
     "fine": ("netgen's band h 0.177 (the band size / sqrt 2): P1, coupled, BDF2, adaptive dt",
@@ -92,42 +80,44 @@ CONFIGS = {
                   {"band_h": 0.1, "band_mesh": "free"}),
     "paper": ("paper-faithful (Appendix): P1, band h 0.1, staggered u-Cv / d loops with "
               "tolerances 1e-3 on the rates, Cv by Lawson's RK5, backward Euler, fixed dt 0.04",
-              PAPER_FAITHFUL),
+              "paper"),
 }
 
 
-def _reference(tau):
-    ref = band_reference(tau)
-    ext = ref["extrapolation"]
-    seq = ", ".join(f"{v:.4f}" for _, v in ref["sequence"])
-    return (ref["speed"],
-            f"structured band with alternating diagonals, h {ref['band_h']:g} (the finest "
-            f"measured; BDF2 dd 0.1, mean speed over a in [31, 65]; ngvpf.problems.membrane."
-            f"BAND_SPEEDS); "
-            + ("a lower estimate of the mesh limit" if ref["is_lower_estimate"] else
-               "not the mesh limit")
-            + f": h {'/'.join(f'{h:g}' for h, _ in ref['sequence'])} give {seq}"
-            + (", rising at every refinement; " if ref["is_lower_estimate"] else "; ")
+def _reference(lim):
+    ext = lim["extrapolation"]
+    seq = ", ".join(f"{v:.4f}" for _, v in lim["sequence"])
+    rising = ext["rising"]
+    return (lim["reference"],
+            f"structured band with alternating diagonals, h {lim['sequence'][-1][0]:g} (the "
+            f"finest measured; BDF2 dd 0.1, mean speed over a in [31, 65]; "
+            f"validation/cutting_speeds.csv); "
+            + ("a lower estimate of the mesh limit" if rising else "not the mesh limit")
+            + f": h {'/'.join(f'{h:g}' for h, _ in lim['sequence'])} give {seq}"
+            + (", rising at every refinement; " if rising else "; ")
             + (f"the finest three extrapolate to {ext['limit']:.4f} (observed order "
                f"{ext['order']:.1f})" if ext["limit"] is not None
                else f"the finest three give no limit ({ext['why']})")
-            + (f"; estimated limit {ref['cell_fit']['limit']:.4f} (structured squares and "
-               f"rectangles, a in [31, 45], first order in the cell's width and length; "
-               f"ngvpf.problems.membrane.cell_limit)" if ref["cell_fit"] else ""))
+            + (f"; estimated limit {lim['cell_fit']['limit']:.4f} (structured squares and "
+               f"rectangles, a in [31, 45], first order in the cell's width and length)"
+               if lim["cell_fit"] else ""))
 
 
-#: the reference speed of each case (lambda_pre 2, chi 15, beta 5): tau -> (steady speed,
-#: where it comes from)
-REFERENCE_SPEEDS = {tau: _reference(tau) for tau in (0.0, 0.1)}
+#: what the measured speeds say of each case (lambda_pre 2, chi 15, beta 5)
+_LIMITS = {tau: table_limits(results.read_csv(SPEED_TABLE), tau) for tau in (0.0, 0.1)}
+#: the reference speed of each case: tau -> (steady speed, where it comes from)
+REFERENCE_SPEEDS = {tau: _reference(lim) for tau, lim in _LIMITS.items()}
 #: the mesh limit estimated from squares and rectangles, where measured: tau -> speed
-ESTIMATED_LIMITS = {tau: fit["limit"] for tau in (0.0, 0.1)
-                    if (fit := band_reference(tau)["cell_fit"]) is not None}
+ESTIMATED_LIMITS = {tau: lim["cell_fit"]["limit"] for tau, lim in _LIMITS.items()
+                    if lim["cell_fit"] is not None}
 #: crack advance the propagation phase is costed for
 A_RANGE = (10.0, 90.0)
 
 
 def config_for(name, tau, a_stop, quick=False, t_max=None):
-    cfg = cutting_config(tau=tau, quick=quick, **CONFIGS[name][1])
+    args = CONFIGS[name][1]
+    cfg = (cutting_paper(tau=tau, quick=quick) if args == "paper"
+           else cutting(tau=tau, quick=quick, **args))
     if a_stop is not None:
         cfg = cfg.replace(loading=cfg.loading.replace(a_stop=a_stop))
     if t_max is not None:
@@ -167,7 +157,7 @@ def measure(cfg, out, threads, resume=False):
         except queue.Empty:
             if not p.is_alive():
                 raise RuntimeError(f"the run in {out} ended without a summary (exit code "
-                                   f"{p.exitcode}); see its output above")
+                                   f"{p.exitcode}); see its output above") from None
     p.join()
     return summary
 
@@ -191,7 +181,8 @@ def extrapolated_cost(rows, a_end, t_full=None, tail=0.3):
     (a run stopped within its first steps): in time, the rest of the duration ``t_full`` of a
     full run's propagation at the median step and median wall time per step.
     """
-    med = lambda v: sorted(v)[len(v) // 2]
+    def med(v):
+        return sorted(v)[len(v) // 2]
     a = [r["a"] for r in rows]
     done = sum(r["t_wall"] for r in rows)
     out = {"from_steps": len(rows), "from_crack": (a[0], a[-1]), "a_full": a_end}
@@ -263,7 +254,8 @@ def compare(rows, ref, limit=None):
     """Cost and error of every configuration relative to the first one (and to the estimated
     mesh limit ``limit``, where there is one)."""
     base = rows[0]
-    cost = lambda r: r["extrapolated"]["t_wall"] if r["extrapolated"] else r["propagation_wall_s"]
+    def cost(r):
+        return r["extrapolated"]["t_wall"] if r["extrapolated"] else r["propagation_wall_s"]
     for r in rows:
         v = r["steady_speed"]
         r["speed_error_vs_reference"] = (None if (ref is None or v is None) else v / ref[0] - 1)

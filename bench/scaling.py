@@ -18,7 +18,7 @@ against dofs.  The window starts where the Newton count has settled (on the defa
 per step at a = 12-14, 2.9 from a = 25 on, as far as a = 90).  Each run is kept in
 ``DIR/steps_tau<T>_h<H>/`` (config, history, summary) and reused when present.
 
-Target (issue 6): cost per step growing no faster than dofs^1.2.
+The target: cost per step growing no faster than dofs^1.2.
 
     OPENBLAS_NUM_THREADS=1 python bench/scaling.py [--band-h 0.5,0.25,0.177,0.125,0.1]
         [--repeat 5] [--threads N] [--out DIR]
@@ -38,25 +38,21 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
 import warnings
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "studies"))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from cutting import cutting_config  # noqa: E402
-from ngvpf import plots, results  # noqa: E402
-from ngvpf.problems.membrane import MembraneProblem  # noqa: E402
-from ngvpf.runner import run, task_manager  # noqa: E402
-from ngvpf.solvers import COUPLED_WORK  # noqa: E402
-from ngvpf.geometry import geometry_spec  # noqa: E402
-from ngvpf.study import finished_run  # noqa: E402
+from ngvpf import plots, results
+from ngvpf.geometry import geometry_spec
+from ngvpf.problems.membrane import MembraneProblem
+from ngvpf.runner import run, task_manager
+from ngvpf.solvers import COUPLED_WORK
+from ngvpf.studies.cutting import cutting
+from ngvpf.sweep import finished_run
 
 #: crack lengths between which the per-step figures are taken (see the module docstring)
 STEP_WINDOW = (25.0, 31.0)
@@ -76,9 +72,8 @@ def median_time(fn, repeat):
 def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
-        # netgen's bands: the sequence measured at stops 13-21 (the structured default band
-        # has rectangles of one size only)
-        cfg = cutting_config(tau=0.1, band_h=band_h, band_mesh="free")
+        # netgen's bands (the structured default band has rectangles of one size only)
+        cfg = cutting(tau=0.1, band_h=band_h, band_mesh="free")
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     m = p.model
     p.set_load(cfg.geometry.half_width * (lambda_pre - 1.0))
@@ -136,13 +131,13 @@ def default_aspect() -> float:
 
 def step_config(band_h, tau, window=STEP_WINDOW, quick=False, band_mesh="free"):
     """The default cutting run on a band of size ``band_h``, ended when the tip reaches
-    ``window[1]``: netgen's band (``band_mesh = "free"``, the sequence of stops 13-21) or the
+    ``window[1]``: netgen's band (``band_mesh = "free"``) or the
     structured band of the default's cell shape, ``band_h`` along the crack line by
     ``band_h`` times :func:`default_aspect` across it (``"structured"``)."""
     across = band_h * default_aspect() if band_mesh == "structured" else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")                  # band_h = 0.5 warns (l_f/4)
-        cfg = cutting_config(tau=tau, band_h=band_h, band_mesh=band_mesh,
+        cfg = cutting(tau=tau, band_h=band_h, band_mesh=band_mesh,
                              band_h_across=across, quick=quick)
     return cfg.replace(loading=cfg.loading.replace(a_stop=window[1]))
 
@@ -275,7 +270,7 @@ def main(argv=None):
     ap.add_argument("--window", default=",".join(f"{v:g}" for v in STEP_WINDOW),
                     help="--steps: crack lengths A0,A1 of the steps timed")
     ap.add_argument("--band-mesh", choices=("free", "structured"), default="free",
-                    help="--steps: netgen's bands (default; the sequence of stops 13-21) or "
+                    help="--steps: netgen's bands (default) or "
                          "structured bands of the default band's cell shape (band_h along by "
                          f"band_h * {default_aspect():.3f} across)")
     ap.add_argument("--quick", action="store_true",

@@ -1,6 +1,6 @@
 """A one-thread run beside busy cores: NGSolve's sparse Cholesky with its own thread count left
 at the default, against the count set to one (what :func:`ngvpf.runner.task_manager` does for
-``threads = 1`` since stop 31).
+``threads = 1``).
 
 Without an active task manager, NGSolve's sparse Cholesky factorisation starts one of its own
 with NGSolve's default thread count (all cores).  When the other cores are busy (a sweep with
@@ -23,19 +23,14 @@ import argparse
 import multiprocessing as mp
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "studies"))
 
-import ngsolve as ngs  # noqa: E402
-from ngsolve.meshes import Make1DMesh  # noqa: E402
+import ngsolve as ngs
+from ngsolve.meshes import Make1DMesh
 
-from ngvpf.runner import ngsolve_threads  # noqa: E402
+from ngvpf.runner import ngsolve_threads
 
 
 def _spin():
@@ -67,15 +62,15 @@ def _median_factorisation(mat, free, repeat):
 def _bar_run(threads_setting):
     """The quick bar run at e0 tau_v = 0.1 outside :func:`ngvpf.runner.run` (no task
     manager), NGSolve's thread count ``threads_setting`` (``None``: left at the default)."""
-    from bar_rupture import rupture_config
     from ngvpf.runner import Run
+    from ngvpf.studies.bar import bar_rupture
 
     before = ngsolve_threads()       # (ngs.GetNumThreads() says 1 outside a task manager)
     if threads_setting is not None:
         ngs.SetNumThreads(threads_setting)
     try:
         t0 = time.perf_counter()
-        r = Run(rupture_config(0.1, quick=True), None)      # (no output files)
+        r = Run(bar_rupture(0.1, quick=True), None)      # (no output files)
         r.start(False)
         summary = r.execute()
         return time.perf_counter() - t0, summary["steps"]

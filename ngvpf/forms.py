@@ -21,8 +21,8 @@ Hessian is ``1/dt`` times a fixed matrix.
 """
 from __future__ import annotations
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 
 
 class SplitEnergyForm:
@@ -108,14 +108,14 @@ class SplitEnergyForm:
     def mat(self):
         return self.nonlinear.mat
 
-    def Energy(self, x) -> float:  # noqa: N802 (the BilinearForm interface)
+    def Energy(self, x) -> float:
         return self.nonlinear.Energy(x) + self.quadratic_energy(x)
 
-    def Apply(self, x, r):  # noqa: N802
+    def Apply(self, x, r):
         self.nonlinear.Apply(x, r)
         self.add_quadratic_gradient(x, r)
 
-    def AssembleLinearization(self, x):  # noqa: N802
+    def AssembleLinearization(self, x):
         self.nonlinear.AssembleLinearization(x)
         self.add_quadratic_hessian(x, self.nonlinear.mat)
 
@@ -313,14 +313,14 @@ class PatchForm:
         for i in np.asarray(elements, dtype=int):
             self.elements.Set(int(i))
 
-    def Energy(self, x) -> float:  # noqa: N802 (the BilinearForm interface)
+    def Energy(self, x) -> float:
         return self.nonlinear.Energy(x) + self.split.quadratic_energy(x)
 
-    def Apply(self, x, r):  # noqa: N802
+    def Apply(self, x, r):
         self.nonlinear.Apply(x, r)
         self.split.add_quadratic_gradient(x, r)
 
-    def AssembleLinearization(self, x):  # noqa: N802
+    def AssembleLinearization(self, x):
         if not self._graph_built:
             raise RuntimeError("PatchForm: select() a patch before the first assembly")
         self.nonlinear.AssembleLinearization(x)

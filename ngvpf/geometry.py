@@ -20,9 +20,10 @@ import os
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import ngsolve as ngs
-from netgen.meshing import Element0D, Element1D, Element2D, Mesh as NGMesh, MeshPoint, Pnt
+import numpy as np
+from netgen.meshing import Element0D, Element1D, Element2D, MeshPoint, Pnt
+from netgen.meshing import Mesh as NGMesh
 
 from .params import BarGeometry, MembraneGeometry, ParameterError
 
@@ -204,6 +205,13 @@ def structured_band_nodes(geom):
     ys = np.concatenate([np.linspace(0.0, a0, _cells(a0, h) + 1),
                          np.linspace(a0, H, _cells(H - a0, h) + 1)[1:]])
     return xs, ys
+
+
+def band_cell_sizes(geom) -> tuple[float, float]:
+    """Mean cell size of a structured band across the crack line and along it (above the
+    initial crack)."""
+    xs, ys = structured_band_nodes(geom)
+    return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geom.crack_length]).mean())
 
 
 def _generate_membrane_structured(geom):

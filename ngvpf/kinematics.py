@@ -71,27 +71,27 @@ class Sym3:
         """``det T = (t11 t22 - t12^2) t33``."""
         return self.det2() * self.t33
 
-    def inv(self) -> "Sym3":
+    def inv(self) -> Sym3:
         """Inverse (block by block)."""
         d2 = self.det2()
         t12 = 0.0 if _is_zero(self.t12) else -1.0 * self.t12 / d2
         return Sym3(self.t22 / d2, t12, self.t11 / d2, 1.0 / self.t33)
 
-    def inner(self, other: "Sym3"):
+    def inner(self, other: Sym3):
         """``T : S = t11 s11 + 2 t12 s12 + t22 s22 + t33 s33``."""
         return _add(_mul(self.t11, other.t11), 2.0 * _mul(self.t12, other.t12),
                     _mul(self.t22, other.t22), _mul(self.t33, other.t33))
 
-    def inner_inv(self, other: "Sym3"):
+    def inner_inv(self, other: Sym3):
         """``T : S^-1``."""
         return self.inner(other.inv())
 
     # -- linear algebra ------------------------------------------------------------------
-    def __add__(self, other: "Sym3") -> "Sym3":
+    def __add__(self, other: Sym3) -> Sym3:
         return Sym3(_add(self.t11, other.t11), _add(self.t12, other.t12),
                     _add(self.t22, other.t22), _add(self.t33, other.t33))
 
-    def scale(self, s) -> "Sym3":
+    def scale(self, s) -> Sym3:
         """``s T`` for a scalar ``s``."""
         return Sym3(_mul(s, self.t11), _mul(s, self.t12), _mul(s, self.t22), _mul(s, self.t33))
 

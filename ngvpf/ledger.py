@@ -19,7 +19,7 @@ The residual vanishes as ``dt -> 0``; its size measures the time-discretisation 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import asdict, dataclass
 
 
 @dataclass

@@ -22,6 +22,7 @@ settles (``cv_tol``), inside the u-d alternation.
 """
 from __future__ import annotations
 
+import logging
 import math
 import os
 import shutil
@@ -30,17 +31,26 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import ngsolve as ngs
 import numpy as np
 from scipy.spatial import cKDTree
-import ngsolve as ngs
 
 from . import energies
 from .forms import PatchForm, SplitEnergyForm
 from .kinematics import Sym3
-from .patch import FrontPatch
 from .params import Discretisation, Material, Solver
-from .solvers import (COUPLED_WORK, DamageInfo, EnergyNewton, NewtonInfo, ProjectedNewton,
-                      SolverError, Timers, _csr, primal_dual_active_set)
+from .patch import FrontPatch
+from .solvers import (
+    COUPLED_WORK,
+    DamageInfo,
+    EnergyNewton,
+    NewtonInfo,
+    ProjectedNewton,
+    SolverError,
+    Timers,
+    _csr,
+    primal_dual_active_set,
+)
 from .viscous import ViscousStrain, bdf2_weights, step_ratio
 
 
@@ -52,6 +62,32 @@ def _compiler_on_path():
         here = Path(sys.executable).parent
         if (here / "ngscxx").exists():
             os.environ["PATH"] = f"{here}{os.pathsep}{os.environ.get('PATH', '')}"
+
+
+#: slowdown of the assembly with NGSolve's expression compiler against C++ code (measured on
+#: the cutting runs; docs/performance.md)
+FAST_SLOWDOWN = "2.5-4x"
+
+
+def _compile_cpp(cf):
+    """``cf`` as C++ code (NGSolve's ``ngscxx`` and a C++ compiler)."""
+    _compiler_on_path()
+    return cf.Compile(realcompile=True, wait=True)
+
+
+def compile_real(cf):
+    """``cf.Compile(realcompile=True)``, or ``None`` with a warning on the ``ngvpf`` logger
+    (the model then compiles no further form to C++) when NGSolve's C++ compiler wrapper
+    ``ngscxx`` or a working C++ compiler is missing."""
+    try:
+        return _compile_cpp(cf)
+    except Exception as err:        # NgException: the C++ compiler failed
+        msg = (f"C++ compilation of the forms failed ({str(err).strip()[:200]}); falling back "
+               f"to NGSolve's expression compiler (solver.backend.compile = 'fast'): the "
+               f"assembly is {FAST_SLOWDOWN} slower.  Install a C++ compiler (g++) to avoid "
+               f"this, or set compile = 'fast' to silence it.")
+        logging.getLogger("ngvpf").warning(msg)
+        return None
 
 
 @dataclass
@@ -113,6 +149,9 @@ class PhaseFieldModel:
         self.disc = discretisation
         self.solver = solver
         self.timers = Timers()
+        #: how the forms are compiled: ``solver.backend.compile``, or ``"fast"`` after a failed
+        #: C++ compilation
+        self.compile_used = solver.backend.compile
         if kinematics.dim == 1:
             self.V = ngs.H1(mesh, order=discretisation.order_u, **u_dirichlet)
         else:
@@ -142,11 +181,12 @@ class PhaseFieldModel:
         self._build_forms()
         self.free_u = self.V.FreeDofs()
         self.free_d = np.array(list(self.D.FreeDofs()), dtype=bool)
-        self.newton = EnergyNewton(self.a_u, self.u, self.free_u, solver.newton_tol,
-                                   solver.newton_maxit, inverse=solver.linear_solver,
+        tol = solver.tolerances
+        self.newton = EnergyNewton(self.a_u, self.u, self.free_u, tol.newton_tol,
+                                   tol.newton_maxit, inverse=solver.backend.linear_solver,
                                    admissible=self.admissible, timers=self.timers)
         self._coupled = None
-        if solver.scheme == "coupled" and material.damage:
+        if solver.scheme.coupling == "coupled" and material.damage:
             self._build_coupled()
         self._detF = ngs.GridFunction(self.cv.scalar_space)
         self._ut = ngs.GridFunction(self.V)
@@ -161,7 +201,7 @@ class PhaseFieldModel:
         self._upper = np.ones(self.D.ndof)
         self._pts = ngs.GridFunction(self.cv.scalar_space)
         # the paper's explicit viscous update: C at the points at the start of the step
-        self._explicit_cv = solver.viscous_scheme == "rk5"
+        self._explicit_cv = solver.scheme.viscous == "rk5"
         self._c_gf = ngs.GridFunction(self.cv.space)
         self._c_start = None
         self._dt = None
@@ -184,15 +224,14 @@ class PhaseFieldModel:
         return W
 
     def _compile(self, cf):
-        how = self.solver.compile
+        """``cf`` compiled as ``solver.backend.compile`` says.  Without a working C++ compiler
+        ``"real"`` falls back to ``"fast"`` with one warning (:func:`compile_real`)."""
+        how = self.compile_used
         if how == "real":
-            _compiler_on_path()
-            try:
-                return cf.Compile(realcompile=True, wait=True)
-            except Exception as err:        # NgException: the C++ compiler failed
-                raise RuntimeError(
-                    f"Solver.compile = 'real' needs NGSolve's C++ compiler wrapper ngscxx and a "
-                    f"working g++ ({err}); install them or use compile = 'fast'") from err
+            compiled = compile_real(cf)
+            if compiled is not None:
+                return compiled
+            self.compile_used = how = "fast"
         return cf.Compile() if how == "fast" else cf
 
     @property
@@ -234,7 +273,7 @@ class PhaseFieldModel:
         # Integrate(cf, mesh, order) on the viscous strain's points (_integrate_order), else
         # interpolated there and summed with the weights; once per step, but at 0.07 s
         # interpreted (7 % of a default cutting step) worth compiling
-        fast = self.solver.compile != "none"
+        fast = self.compile_used != "none"
         self._ledger_cf = self._compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d,
                                                                  p_v)))
         self._ledger_gf = None            # point values of the densities (when not integrated)
@@ -328,21 +367,22 @@ class PhaseFieldModel:
         self._shift_vec = None
         self._xt = ngs.GridFunction(self.X)
         free = np.array(list(self.X.FreeDofs()), dtype=bool)
+        tol, scheme = self.solver.tolerances, self.solver.scheme
         self._coupled = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
-                                        self.solver.newton_tol, self.solver.newton_maxit,
-                                        inverse=self.solver.linear_solver,
+                                        tol.newton_tol, tol.newton_maxit,
+                                        inverse=self.solver.backend.linear_solver,
                                         admissible=self._admissible_x, timers=self.timers,
-                                        pattern_rings=self.solver.pattern_rings)
+                                        pattern_rings=scheme.pattern_rings)
         # the local solve on the patch around the damage front (see solve_coupled)
         self._patch = self._local = None
-        if self.solver.local_radius > 0.0:
-            self._patch = FrontPatch(self.mesh, self.X, self.solver.local_radius)
+        if scheme.local_radius > 0.0:
+            self._patch = FrontPatch(self.mesh, self.X, scheme.local_radius)
             self._local = ProjectedNewton(None, self.x, free, self.V.ndof, self.D.ndof,
-                                          self.solver.local_tol_factor * self.solver.newton_tol,
-                                          self.solver.newton_maxit,
-                                          inverse=self.solver.linear_solver,
+                                          tol.local_tol_factor * tol.newton_tol,
+                                          tol.newton_maxit,
+                                          inverse=self.solver.backend.linear_solver,
                                           admissible=self._admissible_x, timers=self.timers,
-                                          pattern_rings=self.solver.pattern_rings)
+                                          pattern_rings=scheme.pattern_rings)
             self._local.small_systems = True
             self._x_local_start = self.x.vec.CreateVector()
 
@@ -491,7 +531,7 @@ class PhaseFieldModel:
         ``d*`` and ``dt/alpha``, the viscous base tensor and step ratio, and the weights of the
         rates in the ledger.  With ``Solver.time_scheme = "bdf2"`` and a previous step
         ``dt_prev`` of the same phase, variable-step BDF2; otherwise backward Euler."""
-        bdf2 = (self.solver.time_scheme == "bdf2" and dt_prev is not None
+        bdf2 = (self.solver.scheme.time == "bdf2" and dt_prev is not None
                 and self.mode == "evolve")
         alpha, cn, cp = bdf2_weights(dt, dt_prev) if bdf2 else (1.0, 1.0, 0.0)
         self._bdf2 = bdf2
@@ -525,7 +565,7 @@ class PhaseFieldModel:
         if not (self._explicit_cv and self._cv_mode == "evolve"):
             return self.newton.solve()
         its, u_old = 0, self.u.vec.CreateVector()
-        for j in range(1, self.solver.cv_maxit + 1):
+        for j in range(1, self.solver.tolerances.cv_maxit + 1):
             u_old.data = self.u.vec
             info = self.newton.solve()
             its += info.iterations
@@ -533,7 +573,7 @@ class PhaseFieldModel:
             self.cv.set_base(self.cv.gf)
             change = float(np.max(np.abs(self.u.vec.FV().NumPy() - u_old.FV().NumPy()),
                                   initial=0.0))
-            if change < self.solver.cv_tol:
+            if change < self.solver.tolerances.cv_tol:
                 self.cv_alternations = j
                 # the residual (reactions) at the final (u, Cv), not at the Cv u was solved with
                 t0 = time.perf_counter()
@@ -541,8 +581,8 @@ class PhaseFieldModel:
                 self.timers.assembly += time.perf_counter() - t0
                 return NewtonInfo(its, info.decrement, info.energy)
         raise SolverError("u-Cv alternation did not converge",
-                          f"{self.solver.cv_maxit} alternations, last max|du| = {change:.3e} > "
-                          f"{self.solver.cv_tol:.1e}")
+                          f"{self.solver.tolerances.cv_maxit} alternations, last max|du| = "
+                          f"{change:.3e} > {self.solver.tolerances.cv_tol:.1e}")
 
     def solve_d(self, lower: np.ndarray) -> DamageInfo:
         """Bound-constrained minimisation in ``d`` for the current ``u``.
@@ -565,7 +605,8 @@ class PhaseFieldModel:
         a.AssembleLinearization(dv)
         K = _csr(a.mat, self.D.ndof)
         dnew, its, kkt, n_in, n_up = primal_dual_active_set(
-            K, r0, d0, lower, self._upper, free, self.solver.kkt_tol, self.solver.pdas_maxit)
+            K, r0, d0, lower, self._upper, free, self.solver.tolerances.kkt_tol,
+            self.solver.tolerances.pdas_maxit)
         dv.FV().NumPy()[:] = dnew
         self.timers.damage += time.perf_counter() - t0
         return DamageInfo(its, kkt, n_in, n_up)
@@ -613,7 +654,7 @@ class PhaseFieldModel:
 
     def _alternate(self, info: StepInfo, lower: np.ndarray, damage: bool) -> StepInfo:
         """The staggered alternation u - d of the step (the scheme of the paper's Appendix)."""
-        s = self.solver
+        s = self.solver.tolerances
         dprev = self.d.vec.FV().NumPy().copy()
         for k in range(1, s.stagger_maxit + 1):
             ninfo = self.solve_u()
@@ -649,7 +690,7 @@ class PhaseFieldModel:
             t0 = time.perf_counter()
             self.rk_substeps = self.cv.explicit_update(self._c_start, self._stored_C(self.u),
                                                        self._dt, self.mat.tau,
-                                                       self.solver.rk_safety)
+                                                       self.solver.scheme.rk_safety)
             self.timers.cv_update += time.perf_counter() - t0
             return
         C = None if mode == "frozen" else self._point_strain()
@@ -790,7 +831,7 @@ class PhaseFieldModel:
         exact = float(self.weights @ vals)
         try:
             got = float(ngs.Integrate(probe, self.mesh, order=order))
-        except Exception:           # noqa: BLE001 (an NgException: use the interpolation)
+        except Exception:
             return None
         return order if abs(got - exact) <= 1e-12 * float(np.abs(self.weights) @ vals) else None
 

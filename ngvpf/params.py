@@ -1,26 +1,41 @@
-"""Parameters as data: frozen dataclasses, validated on construction, dumped as JSON.
+"""Parameters as data: frozen dataclasses, validated on construction, dumped as JSON and TOML.
 
-Every quantity is dimensionless (MODEL.md section 1): length in ``l_f``, time in ``tau_d``,
-stress and energy density in ``mu_eq``.  A user who works in physical units builds the
-material with :meth:`Material.from_physical`; the conversion happens there and nowhere else.
+Every quantity is dimensionless (``docs/model.md``): length in ``l_f``, time in ``tau_d``,
+stress and energy density in ``mu_eq``.  A run may carry its physical scales
+(:class:`Physical`); the conversion to and from physical units happens at the edge
+(:mod:`ngvpf.config`, :mod:`ngvpf.units`), never inside the model.
 
-Each dataclass checks its fields in ``__post_init__`` and raises :class:`ParameterError`
-(a ``ValueError``) whose message names the parameter, the value and the allowed range.
-``to_dict``/``from_dict`` round-trip through JSON; ``from_dict`` refuses unknown keys.
+A run configuration (:class:`BarRun`, :class:`CuttingRun`, :class:`PrenotchedRun`) has the
+sections ``material``, ``geometry``, ``discretisation``, ``solver`` (itself grouped into
+``tolerances``, ``steps``, ``scheme`` and ``backend``), ``loading``, ``output`` and, optionally,
+``physical``.  Each dataclass checks its fields in ``__post_init__`` and raises
+:class:`ParameterError` (a ``ValueError``) whose message names the configuration key (e.g.
+``solver.steps.dt_max``), the value and the allowed range.  ``to_dict``/``from_dict``
+round-trip through JSON; ``from_dict`` refuses unknown keys and suggests the nearest known one.
 """
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 import math
 import numbers
+import re
+import typing
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, ClassVar
 
 
 class ParameterError(ValueError):
-    """A parameter has a wrong type or lies outside its allowed range."""
+    """A parameter has a wrong type, an unknown name or lies outside its allowed range.
+
+    ``key`` is the configuration key it concerns (``"solver.steps.dt_max"``), when known."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
 
 
 # ---------------------------------------------------------------------------------------------
@@ -30,54 +45,79 @@ def _is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
+def _range_text(lo, hi, lo_open, hi_open, allow_inf=False) -> str:
+    lo_s = "-inf" if lo is None else repr(lo)
+    hi_s = "inf" if hi is None else repr(hi)
+    left = "(" if lo_open or lo is None else "["
+    right = ")" if hi_open or (hi is None and not allow_inf) else "]"
+    return f"{left}{lo_s}, {hi_s}{right}"
+
+
+def _key(owner: str, name: str) -> str:
+    return f"{owner}.{name}" if owner else name
+
+
 def check_real(owner: str, name: str, value, lo=None, hi=None, lo_open=False, hi_open=False,
                allow_inf=False) -> float:
-    """Validate a real parameter and return it as float.
+    """Validate a real parameter ``owner.name`` and return it as float.
 
     The interval is ``[lo, hi]``; ``lo_open``/``hi_open`` exclude the end points.  Infinity is
     refused unless ``allow_inf``; NaN is always refused.
     """
-    full = f"{owner}.{name}"
+    full = _key(owner, name)
+    rng = _range_text(lo, hi, lo_open, hi_open, allow_inf)
     if not _is_real(value):
-        raise ParameterError(f"{full} must be a real number, got {value!r} "
-                             f"(type {type(value).__name__})")
+        raise ParameterError(f"{full} must be a real number in {rng}, got {value!r} "
+                             f"(type {type(value).__name__})", full)
     v = float(value)
-    lo_s = "-inf" if lo is None else repr(lo)
-    hi_s = "inf" if hi is None else repr(hi)
-    left = "(" if lo_open or lo is None else "["
-    right = ")" if hi_open or hi is None else "]"
-    rng = f"{left}{lo_s}, {hi_s}{right}"
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ParameterError(f"{full} = {value!r} is not finite; allowed range {rng}")
+        raise ParameterError(f"{full} = {value!r} is not finite; allowed range {rng}", full)
     bad = ((lo is not None and (v < lo or (lo_open and v == lo)))
            or (hi is not None and (v > hi or (hi_open and v == hi))))
     if bad:
-        raise ParameterError(f"{full} = {value!r} is out of range; allowed range {rng}")
+        raise ParameterError(f"{full} = {value!r} is out of range; allowed range {rng}", full)
     return v
 
 
 def check_int(owner: str, name: str, value, lo=None, hi=None) -> int:
-    full = f"{owner}.{name}"
+    """Validate an integer parameter ``owner.name`` in ``[lo, hi]``."""
+    full = _key(owner, name)
+    rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ParameterError(f"{full} must be an integer, got {value!r} "
-                             f"(type {type(value).__name__})")
+        raise ParameterError(f"{full} must be an integer in {rng}, got {value!r} "
+                             f"(type {type(value).__name__})", full)
     v = int(value)
     if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ParameterError(f"{full} = {value!r} is out of range; allowed range "
-                             f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]")
+        raise ParameterError(f"{full} = {value!r} is out of range; allowed range {rng}", full)
     return v
 
 
 def check_choice(owner: str, name: str, value, choices) -> str:
-    if value not in choices:
-        raise ParameterError(f"{owner}.{name} = {value!r} is not one of {sorted(choices)}")
+    """Validate a parameter ``owner.name`` that takes one of the strings ``choices``."""
+    full = _key(owner, name)
+    if not isinstance(value, str) or value not in choices:
+        hint = ""
+        if isinstance(value, str):
+            close = difflib.get_close_matches(value, sorted(choices), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ParameterError(f"{full} = {value!r} is not one of {sorted(choices)}{hint}", full)
     return value
 
 
 def check_bool(owner: str, name: str, value) -> bool:
+    """Validate a boolean parameter ``owner.name``."""
     if not isinstance(value, bool):
-        raise ParameterError(f"{owner}.{name} must be true or false, got {value!r}")
+        raise ParameterError(f"{_key(owner, name)} must be true or false, got {value!r}",
+                             _key(owner, name))
     return value
+
+
+def check_reals(owner: str, name: str, value, lo=None, lo_open=False) -> tuple:
+    """Validate a list of reals ``owner.name`` (each in ``[lo, inf)``) and return a tuple."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)):
+        raise ParameterError(f"{_key(owner, name)} must be a list of numbers, got {value!r}",
+                             _key(owner, name))
+    return tuple(check_real(owner, name, v, lo=lo, lo_open=lo_open) for v in value)
 
 
 def _set(obj, name, value):
@@ -90,9 +130,7 @@ def _set(obj, name, value):
 def _encode(v):
     if isinstance(v, float) and math.isinf(v):
         return "inf" if v > 0 else "-inf"
-    if isinstance(v, tuple):
-        return [_encode(x) for x in v]
-    if isinstance(v, list):
+    if isinstance(v, (tuple, list)):
         return [_encode(x) for x in v]
     if isinstance(v, dict):
         return {k: _encode(x) for k, x in v.items()}
@@ -100,15 +138,25 @@ def _encode(v):
 
 
 def _decode(v):
-    if v == "inf":
-        return math.inf
-    if v == "-inf":
-        return -math.inf
+    if isinstance(v, str) and v in ("inf", "-inf"):
+        return math.inf if v == "inf" else -math.inf
     return v
 
 
+def suggest(name: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the nearest of ``known`` to ``name``, or ``""``."""
+    close = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 class _Params:
-    """Mixin: dict/JSON round trip with a refusal of unknown keys."""
+    """Mixin: dict/JSON round trip with a refusal of unknown keys.
+
+    ``SECTION`` is the configuration key of the dataclass (``"solver.steps"``), which the
+    error messages name; ``UNITS`` maps fields to their dimension (:mod:`ngvpf.units`)."""
+
+    SECTION: ClassVar[str] = ""
+    UNITS: ClassVar[dict] = {}
 
     def to_dict(self) -> dict:
         out = {}
@@ -118,19 +166,39 @@ class _Params:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]):
+    def nested(cls) -> dict:
+        """``field name -> dataclass`` of the fields that are sections themselves."""
+        hints = typing.get_type_hints(cls)
+        out = {}
+        for f in dataclasses.fields(cls):
+            for t in typing.get_args(hints[f.name]) or (hints[f.name],):
+                if isinstance(t, type) and issubclass(t, _Params):
+                    out[f.name] = t
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], section: str | None = None):
+        """The dataclass of ``data``; ``section`` (default ``SECTION``) prefixes the keys that
+        error messages name."""
+        sec = cls.SECTION if section is None else section
+        where = sec or cls.__name__
         if not isinstance(data, Mapping):
-            raise ParameterError(f"{cls.__name__} expects a mapping, got {type(data).__name__}")
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(names))
-        if unknown:
-            raise ParameterError(f"unknown key(s) for {cls.__name__}: {unknown}; "
-                                 f"allowed keys: {sorted(names)}")
+            raise ParameterError(f"[{where}] must be a table of keys and values, got "
+                                 f"{type(data).__name__} {data!r}", sec or None)
+        names = [f.name for f in dataclasses.fields(cls)]
+        for k in data:
+            if k not in names:
+                key = f"{sec}.{k}" if sec else str(k)
+                raise ParameterError(f"unknown key {key!r}{suggest(str(k), names)}; the keys of "
+                                     f"[{where}] are {names}", key)
+        sub = cls.nested()
         kw = {}
         for k, v in data.items():
-            sub = _SUBTYPES.get((cls.__name__, k))
-            if sub is not None and isinstance(v, Mapping):
-                kw[k] = sub.from_dict(v)
+            if k in sub:
+                if v is None and k == "physical":
+                    kw[k] = None
+                    continue
+                kw[k] = sub[k].from_dict(v, f"{sec}.{k}" if sec else k)
             elif isinstance(v, list):
                 kw[k] = tuple(_decode(x) for x in v)
             else:
@@ -143,6 +211,32 @@ class _Params:
     def replace(self, **changes):
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+def field_docs(cls) -> dict:
+    """``field -> description`` from the numpy-style ``Parameters`` section of ``cls``'s
+    docstring (entries ``name : type`` or ``a, b : type`` followed by indented text); the
+    TOML that :func:`ngvpf.config.to_toml` writes carries them as comments."""
+    doc = cls.__doc__ or ""
+    m = re.search(r"\n\s*Parameters\n\s*-+\n(.*?)(\n\s*\n\s*[A-Z][a-z]+\n\s*-+\n|\Z)", doc, re.S)
+    if not m:
+        return {}
+    out, names, text = {}, [], []
+    lines = m.group(1).splitlines()
+    indent = min((len(ln) - len(ln.lstrip()) for ln in lines if ln.strip()), default=0)
+
+    def flush():
+        for n in names:
+            out[n] = " ".join(" ".join(text).split())
+    for ln in lines:
+        if ln.strip() and len(ln) - len(ln.lstrip()) == indent:
+            flush()
+            head = ln.strip().split(" : ")[0]
+            names, text = [n.strip() for n in head.split(",")], []
+        elif ln.strip():
+            text.append(ln.strip())
+    flush()
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -169,13 +263,15 @@ class Material(_Params):
         material untouched (``g(0) = 1``).
     """
 
+    SECTION: ClassVar[str] = "material"
+
     beta: float = 5.0
     chi: float = 15.0
     tau: float = 1.0
     residual: float = 1e-6
 
     def __post_init__(self):
-        o = "Material"
+        o = self.SECTION
         _set(self, "beta", check_real(o, "beta", self.beta, lo=0.0))
         _set(self, "chi", check_real(o, "chi", self.chi, lo=0.0, lo_open=True, allow_inf=True))
         _set(self, "tau", check_real(o, "tau", self.tau, lo=0.0, allow_inf=True))
@@ -186,44 +282,66 @@ class Material(_Params):
         """False when damage is switched off (``chi = inf``)."""
         return math.isfinite(self.chi)
 
-    @classmethod
-    def from_physical(cls, mu_eq, mu_neq, G_c, l_f, tau_v, tau_d, residual=1e-6):
-        """Build the dimensionless material from physical constants.
-
-        ``beta = mu_neq/mu_eq``, ``chi = G_c/(l_f mu_eq)``, ``tau = tau_v/tau_d``.  Returns the
-        material and the :class:`Scales` that convert results back to physical units.
-        """
-        o = "Material.from_physical"
-        mu_eq = check_real(o, "mu_eq", mu_eq, lo=0.0, lo_open=True)
-        mu_neq = check_real(o, "mu_neq", mu_neq, lo=0.0)
-        G_c = check_real(o, "G_c", G_c, lo=0.0, lo_open=True)
-        l_f = check_real(o, "l_f", l_f, lo=0.0, lo_open=True)
-        tau_v = check_real(o, "tau_v", tau_v, lo=0.0, allow_inf=True)
-        tau_d = check_real(o, "tau_d", tau_d, lo=0.0, lo_open=True)
-        mat = cls(beta=mu_neq / mu_eq, chi=G_c / (l_f * mu_eq), tau=tau_v / tau_d,
-                  residual=residual)
-        return mat, Scales(length=l_f, time=tau_d, stress=mu_eq)
-
 
 @dataclass(frozen=True)
-class Scales(_Params):
-    """Physical scales: length ``l_f``, time ``tau_d``, stress ``mu_eq``."""
+class Physical(_Params):
+    """Physical constants of a run, in SI units: the scales that make it dimensionless.
 
-    length: float = 1.0
-    time: float = 1.0
-    stress: float = 1.0
+    ``beta = mu_neq/mu_eq``, ``chi = G_c/(l_f mu_eq)``, ``tau = tau_v/tau_d``; lengths are in
+    ``l_f``, times in ``tau_d``, stresses in ``mu_eq``.  A run that carries them reports its
+    results in physical units too (``summary.json``, block ``physical``).
+
+    Parameters
+    ----------
+    mu_eq : float
+        Equilibrium shear modulus, in Pa, positive.
+    mu_neq : float
+        Non-equilibrium shear modulus, in Pa, at least 0.
+    G_c : float
+        Critical energy release rate (toughness), in J/m^2, positive; ``inf`` for no damage.
+    l_f : float
+        Width of the damage band, in m, positive.
+    tau_v : float
+        Viscous relaxation time ``eta/mu_neq``, in s, at least 0 (0: elastic limit).
+    tau_d : float
+        Damage time (the damage viscosity's time scale), in s, positive.
+    """
+
+    SECTION: ClassVar[str] = "physical"
+    UNITS: ClassVar[dict] = {"mu_eq": "stress", "mu_neq": "stress", "G_c": "energy_per_area",
+                             "l_f": "length", "tau_v": "time", "tau_d": "time"}
+
+    mu_eq: float = 1.0
+    mu_neq: float = 0.0
+    G_c: float = 1.0
+    l_f: float = 1.0
+    tau_v: float = 0.0
+    tau_d: float = 1.0
 
     def __post_init__(self):
-        for n in ("length", "time", "stress"):
-            _set(self, n, check_real("Scales", n, getattr(self, n), lo=0.0, lo_open=True))
+        o = self.SECTION
+        _set(self, "mu_eq", check_real(o, "mu_eq", self.mu_eq, 0.0, lo_open=True))
+        _set(self, "mu_neq", check_real(o, "mu_neq", self.mu_neq, 0.0))
+        _set(self, "G_c", check_real(o, "G_c", self.G_c, 0.0, lo_open=True, allow_inf=True))
+        _set(self, "l_f", check_real(o, "l_f", self.l_f, 0.0, lo_open=True))
+        _set(self, "tau_v", check_real(o, "tau_v", self.tau_v, 0.0, allow_inf=True))
+        _set(self, "tau_d", check_real(o, "tau_d", self.tau_d, 0.0, lo_open=True))
 
-    @property
-    def speed(self) -> float:
-        return self.length / self.time
+    def material(self, residual: float = 1e-6) -> Material:
+        """The dimensionless material of these constants."""
+        return Material(beta=self.mu_neq / self.mu_eq, chi=self.G_c / (self.l_f * self.mu_eq),
+                        tau=self.tau_v / self.tau_d, residual=residual)
 
-    @property
-    def energy_per_area(self) -> float:
-        return self.stress * self.length
+    def scale(self, dimension: str) -> float:
+        """The SI value of the unit of ``dimension`` (:data:`ngvpf.units.DIMENSIONS`): a
+        dimensionless value times this is the physical one."""
+        L, T, S = self.l_f, self.tau_d, self.mu_eq
+        scales = {"1": 1.0, "length": L, "time": T, "rate": 1.0 / T, "speed": L / T,
+                  "stress": S, "energy_per_area": S * L, "force_per_length": S * L,
+                  "energy_per_length": S * L * L, "power_per_length": S * L * L / T}
+        if dimension not in scales:
+            raise ValueError(f"unknown dimension {dimension!r}; known: {sorted(scales)}")
+        return scales[dimension]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -241,16 +359,18 @@ class Discretisation(_Params):
         Order of the phase field; 1 (P1, the bounds ``d_n <= d <= 1`` hold at the vertices).
     quad_order : int or None
         Order ``k`` of the quadrature-point space of ``Cv``
-        (``IntegrationRuleSpace(order=k)``, rule exact to degree ``2k``); ``None`` means
-        ``max(order_u, order_d)``.
+        (``IntegrationRuleSpace(order=k)``, rule exact to degree ``2k``), in ``[1, 6]``;
+        ``None`` (omitted in TOML) means ``max(order_u, order_d)``.
     """
+
+    SECTION: ClassVar[str] = "discretisation"
 
     order_u: int = 1
     order_d: int = 1
     quad_order: int | None = None
 
     def __post_init__(self):
-        o = "Discretisation"
+        o = self.SECTION
         _set(self, "order_u", check_int(o, "order_u", self.order_u, 1, 4))
         _set(self, "order_d", check_int(o, "order_d", self.order_d, 1, 1))
         if self.quad_order is not None:
@@ -263,203 +383,347 @@ class Discretisation(_Params):
 
 
 @dataclass(frozen=True)
-class Solver(_Params):
-    """Tolerances and time-step control of the staggered scheme.
+class Tolerances(_Params):
+    """When the nonlinear solves of a step count as converged.
 
     Parameters
     ----------
     newton_tol : float
-        Newton on ``u`` stops when the squared Newton decrement ``dr . K^-1 r`` is below
-        ``newton_tol * max(|E|, 1)``, ``E`` the incremental energy.  In ``(0, 1e-2]``.
+        Newton stops when the squared Newton decrement ``dr . K^-1 r`` is below
+        ``newton_tol * max(|E|, 1)``, ``E`` the incremental energy; in ``(0, 1e-2]``.
     newton_maxit : int
-        Newton iterations before the step counts as failed.
-    stagger_tol : float
-        The u-d alternation stops when ``max |d^k - d^(k-1)|`` is below this value (the paper
-        uses 1e-3).
-    stagger_maxit : int
-        Alternations before the step counts as failed.
-    kkt_tol : float
-        Tolerance of the bound-constrained damage step on ``max |d - P(d - r/diag K)|``.
-    pdas_maxit : int
-        Active-set iterations of one damage step.
-    dt0, dt_min, dt_max : float
-        First, smallest and largest time step (in ``tau_d``).
-    dt_grow : float
-        Growth factor after an easy step, in ``[1, 4]``.
-    dt_cut : float
-        Factor applied on a rejected step, in ``(0, 1)``.
-    max_cuts : int
-        Consecutive cuts of one step before the run stops with an error.
-    snap : bool
-        ``scheme = "coupled"``: a step that has been cut ``snap_after_cuts`` times, or has no
-        cut left (``max_cuts`` reached or ``dt_min`` ahead), may leave a point where the
-        Hessian has negative curvature (the step ``p`` of the Newton system with
-        ``p . K p < 0``) along ``-p`` instead of failing
-        (:class:`~ngvpf.solvers.ProjectedNewton`): an instability of the displacement, e.g. a
-        nearly broken element folding in the crack's wake, which no cut of the step removes.
-        The energy it releases is booked as the dissipation ``D_snap`` (history column; the
-        quasi-static model has no other term for it).  The first attempts keep failing on
-        negative curvature so that a step too long for the path is cut rather than snapped.
-        ``False``: such a step fails, and the run stops once it has no cut left.
-    snap_after_cuts : int
-        See ``snap``; in ``[0, 100]``.
-    dd_max : float
-        Largest allowed change of ``d`` in one step (max norm); a larger one rejects the step.
-    dd_target : float
-        Change of ``d`` per step the controller aims at when it grows ``dt``.
-    easy_iterations : int
-        A step with at most this many alternations may grow ``dt``.
-    balance_tol : float
-        A step is rejected when its energy-balance residual exceeds this fraction of the
-        energy it moves (external work, stored-energy change or dissipation): the step is too
-        long for the process it should resolve (e.g. the final snap of a bar).
-    linear_solver : str
-        Sparse direct solver for the Newton systems: ``"sparsecholesky"`` or ``"umfpack"``.
-    pattern_rings : int
-        ``scheme = "coupled"`` with ``sparsecholesky``: the factorised pattern holds the free
-        d-dofs and this many rings of neighbours around them, and is analysed anew only when
-        a free d-dof leaves it; the d-dofs of the ring that the active set fixes are
-        eliminated in a copy of the Hessian (exact).  ``0``: the pattern follows the active
-        set, a new analysis at every change (measured in the cutting runs: a factorisation
-        with analysis costs 1.3 times a numeric update on one thread; more on two, where only
-        the numeric part runs in parallel).
-    local_radius : float
-        ``scheme = "coupled"``: each coupled solve first minimises over the dofs interior to
-        the elements within this distance (in ``l_f``) of the damage front, the others fixed
-        (:meth:`~ngvpf.model.PhaseFieldModel.solve_coupled`); ``0`` switches it off.  In
-        ``[0, 100]``.  The solution does not depend on it, only the work.
+        Newton iterations before the solve counts as failed, in ``[1, 1000]``.
     local_tol_factor : float
-        The local solve stops at ``local_tol_factor * newton_tol`` (the same test as the
-        global one).  It only moves the global solve's start point, which that solve's Newton
-        step then takes the rest of the way; in ``[1, 1e6]``.  At 100 (the default) against 1,
-        viscous cutting, structured band 0.125, a = 31 -> 33: 2.33 local iterations per step
-        instead of 2.93, the same 1.20 global ones, the crack's time 4e-7 apart; at 1e4 the
-        global ones grew to 1.53 (stop 30).
-    time_scheme : str
-        ``"euler"``: backward Euler in the damage rate and the viscous flow (first order, the
-        paper's scheme); ``"bdf2"``: variable-step BDF2 in both (second order; the first step
-        of each phase is backward Euler).
-    predictor : bool
-        Start each step from the linear extrapolation of the last two states (in time, within a
-        phase); the solution does not depend on it, only the iteration count.
-    predictor_d_max : float
-        With ``predictor``: the extrapolated ``d`` of a dof is at most
-        ``max(d_n, predictor_d_max)``; in ``[0, 1]``.  ``1``: the plain linear extrapolation
-        (within ``[d_n, 1]``); below 1 it does not break a node that is not broken yet (whose
-        displacement the residual stiffness alone would then hold); ``0``: each step starts
-        from ``d = d_n``, only ``u`` extrapolated.  Measured on the cutting runs
-        (``bench/PERFORMANCE.md``, stop 21): neither 0 nor 0.99 is cheaper on every band.
-    predictor_d_order : int
-        With ``predictor``: the order of ``d``'s extrapolation, 1 (linear, through ``d_n`` and
-        ``d_(n-1)``) or 2 (quadratic, through ``d_n``, ``d_(n-1)`` and ``d_(n-2)``, from the
-        phase's third step on); within the same bounds.  ``u`` is extrapolated linearly
-        either way.  At a node the crack tip passes, ``d`` rises from 0 to 1 along an
-        S-shaped curve that a straight line misses most where it bends; with order 2 the
-        viscous cutting run (default band, a = 10 -> 45) takes 1.27 instead of 1.75 Newton
-        iterations per step (``bench/PERFORMANCE.md``, stop 26).
-    scheme : str
-        ``"staggered"``: u and d alternately until d settles (the paper's Appendix);
-        ``"coupled"``: projected Newton on (u, d) together (falls back to the staggered
-        alternation for a step whose coupled Hessian is indefinite).
-    viscous_scheme : str
-        ``"implicit"``: ``Cv`` condensed out of the step (the normalised backward-Euler or BDF2
-        update, no u-Cv iteration); ``"rk5"``: the paper's Appendix, Lawson's explicit
-        fifth-order Runge-Kutta update with per-point sub-steps from its stability limit and
-        the u problem solved with ``Cv`` fixed, alternated with the update until ``u`` settles
-        (``cv_tol``).  ``"rk5"`` needs ``scheme = "staggered"``.
+        The local solve at the damage front (``scheme.local_radius``) stops at
+        ``local_tol_factor * newton_tol``; in ``[1, 1e6]``.  It only moves the global solve's
+        start point.
+    stagger_tol : float
+        The staggered u-d alternation stops when ``max |d^k - d^(k-1)|`` is below this value
+        (the paper uses 1e-3); in ``(0, 0.5]``.
+    stagger_maxit : int
+        Alternations before the step counts as failed, in ``[1, 100000]``.
+    kkt_tol : float
+        Tolerance of the bound-constrained damage step on ``max |d - P(d - r/diag K)|``, in
+        ``(0, 1e-2]``.
+    pdas_maxit : int
+        Active-set iterations of one damage step, in ``[1, 10000]``.
     cv_tol : float
-        ``"rk5"``: the u-Cv alternation stops when ``max |u^j - u^(j-1)| < cv_tol``.
+        ``scheme.viscous = "rk5"``: the u-Cv alternation stops when
+        ``max |u^j - u^(j-1)| < cv_tol``; in ``(0, 1]``.
     cv_maxit : int
-        ``"rk5"``: most u-Cv alternations in one u solve.
-    rk_safety : float
-        ``"rk5"``: fraction of the stability limit a sub-step may use, in ``(0, 1]``.
-    compile : str
-        How the forms are compiled: ``"fast"`` (NGSolve's expression compiler, no start-up
-        cost), ``"real"`` (C++ code, 2.5-4x faster assembly for 5-10 s of compile time per form
-        at start-up; worth it for long 2D runs) or ``"none"``.
+        ``scheme.viscous = "rk5"``: most u-Cv alternations in one u solve, in ``[1, 10000]``.
     """
 
-    newton_tol: float = 1e-20
+    SECTION: ClassVar[str] = "solver.tolerances"
+
+    newton_tol: float = 1e-8
     newton_maxit: int = 25
+    local_tol_factor: float = 100.0
     stagger_tol: float = 1e-5
     stagger_maxit: int = 100
     kkt_tol: float = 1e-10
     pdas_maxit: int = 60
-    dt0: float = 1e-2
-    dt_min: float = 1e-8
-    dt_max: float = 1.0
-    dt_grow: float = 1.25
-    dt_cut: float = 0.5
-    max_cuts: int = 12
-    snap: bool = True
-    snap_after_cuts: int = 2
-    dd_max: float = 0.1
-    dd_target: float = 0.05
-    easy_iterations: int = 6
-    balance_tol: float = 0.05
-    linear_solver: str = "sparsecholesky"
-    pattern_rings: int = 3
-    local_radius: float = 0.0
-    local_tol_factor: float = 100.0
-    time_scheme: str = "euler"
-    predictor: bool = True
-    predictor_d_max: float = 1.0
-    predictor_d_order: int = 1
-    scheme: str = "staggered"
-    viscous_scheme: str = "implicit"
     cv_tol: float = 1e-6
     cv_maxit: int = 100
-    rk_safety: float = 0.9
-    compile: str = "fast"
 
     def __post_init__(self):
-        o = "Solver"
-        check_choice(o, "scheme", self.scheme, {"staggered", "coupled"})
-        check_choice(o, "time_scheme", self.time_scheme, {"euler", "bdf2"})
-        _set(self, "predictor", check_bool(o, "predictor", self.predictor))
-        _set(self, "predictor_d_max", check_real(o, "predictor_d_max", self.predictor_d_max,
-                                                 0.0, 1.0))
-        _set(self, "predictor_d_order", check_int(o, "predictor_d_order",
-                                                  self.predictor_d_order, 1, 2))
-        check_choice(o, "compile", self.compile, {"none", "fast", "real"})
-        check_choice(o, "viscous_scheme", self.viscous_scheme, {"implicit", "rk5"})
-        if self.viscous_scheme == "rk5" and self.scheme != "staggered":
-            raise ParameterError(f"{o}.viscous_scheme = 'rk5' needs scheme = 'staggered' (the "
-                                 f"u-Cv alternation of the paper's Appendix), not "
-                                 f"{self.scheme!r}")
-        _set(self, "cv_tol", check_real(o, "cv_tol", self.cv_tol, 0.0, 1.0, lo_open=True))
-        _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
-        _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
-                                           lo_open=True))
+        o = self.SECTION
         _set(self, "newton_tol", check_real(o, "newton_tol", self.newton_tol, 0.0, 1e-2,
                                             lo_open=True))
         _set(self, "newton_maxit", check_int(o, "newton_maxit", self.newton_maxit, 1, 1000))
+        _set(self, "local_tol_factor", check_real(o, "local_tol_factor", self.local_tol_factor,
+                                                  1.0, 1e6))
         _set(self, "stagger_tol", check_real(o, "stagger_tol", self.stagger_tol, 0.0, 0.5,
                                              lo_open=True))
         _set(self, "stagger_maxit", check_int(o, "stagger_maxit", self.stagger_maxit, 1, 100000))
         _set(self, "kkt_tol", check_real(o, "kkt_tol", self.kkt_tol, 0.0, 1e-2, lo_open=True))
         _set(self, "pdas_maxit", check_int(o, "pdas_maxit", self.pdas_maxit, 1, 10000))
+        _set(self, "cv_tol", check_real(o, "cv_tol", self.cv_tol, 0.0, 1.0, lo_open=True))
+        _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
+
+
+@dataclass(frozen=True)
+class StepControl(_Params):
+    """The adaptive time step: its bounds, growth, cuts and acceptance tests.
+
+    Parameters
+    ----------
+    dt0 : float
+        First time step (in ``tau_d``), in ``[dt_min, dt_max]``.
+    dt_min : float
+        Smallest time step, positive; a step that would need less fails the run.
+    dt_max : float
+        Largest time step, at least ``dt_min``.
+    dt_grow : float
+        Growth factor of the step after an easy step, in ``[1, 4]``.
+    dt_cut : float
+        Factor applied to the step when an attempt is rejected, in ``(0, 1)``.
+    max_cuts : int
+        Consecutive cuts of one step before the run stops with an error, in ``[0, 100]``.
+    dd_max : float
+        Largest change of ``d`` in one step (max norm), in ``(0, 1]``; a larger one rejects
+        the step.
+    dd_target : float
+        Change of ``d`` per step the controller aims at, in ``(0, dd_max]``.
+    easy_iterations : int
+        A step with at most this many staggered alternations may grow ``dt``, at least 1.
+    balance_tol : float
+        A step is rejected when its energy-balance residual exceeds this fraction of the
+        energy it moves (external work, stored-energy change or dissipation), in ``(0, 1]``:
+        the step is too long for the process it should resolve.
+    snap : bool
+        A coupled step that has been cut ``snap_after_cuts`` times, or has no cut left, may
+        leave a point of negative curvature of the Hessian (an instability of the
+        displacement, e.g. a nearly broken element folding in the crack's wake, which no cut
+        removes) instead of failing; the energy it releases is booked as ``D_snap``.
+        ``false``: such a step fails.
+    snap_after_cuts : int
+        See ``snap``; in ``[0, 100]``.
+    """
+
+    SECTION: ClassVar[str] = "solver.steps"
+    UNITS: ClassVar[dict] = {"dt0": "time", "dt_min": "time", "dt_max": "time"}
+
+    dt0: float = 1e-3
+    dt_min: float = 1e-8
+    dt_max: float = 0.2
+    dt_grow: float = 1.25
+    dt_cut: float = 0.5
+    max_cuts: int = 12
+    dd_max: float = 0.2
+    dd_target: float = 0.1
+    easy_iterations: int = 6
+    balance_tol: float = 0.05
+    snap: bool = True
+    snap_after_cuts: int = 2
+
+    def __post_init__(self):
+        o = self.SECTION
         _set(self, "dt_min", check_real(o, "dt_min", self.dt_min, 0.0, lo_open=True))
         _set(self, "dt_max", check_real(o, "dt_max", self.dt_max, self.dt_min))
         _set(self, "dt0", check_real(o, "dt0", self.dt0, self.dt_min, self.dt_max))
         _set(self, "dt_grow", check_real(o, "dt_grow", self.dt_grow, 1.0, 4.0))
         _set(self, "dt_cut", check_real(o, "dt_cut", self.dt_cut, 0.0, 1.0, True, True))
         _set(self, "max_cuts", check_int(o, "max_cuts", self.max_cuts, 0, 100))
-        _set(self, "snap", check_bool(o, "snap", self.snap))
-        _set(self, "snap_after_cuts", check_int(o, "snap_after_cuts", self.snap_after_cuts, 0,
-                                                100))
         _set(self, "dd_max", check_real(o, "dd_max", self.dd_max, 0.0, 1.0, lo_open=True))
         _set(self, "dd_target", check_real(o, "dd_target", self.dd_target, 0.0, self.dd_max,
                                            lo_open=True))
         _set(self, "easy_iterations", check_int(o, "easy_iterations", self.easy_iterations, 1))
         _set(self, "balance_tol", check_real(o, "balance_tol", self.balance_tol, 0.0, 1.0,
-                                             lo_open=True, allow_inf=False))
-        _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
+                                             lo_open=True))
+        _set(self, "snap", check_bool(o, "snap", self.snap))
+        _set(self, "snap_after_cuts", check_int(o, "snap_after_cuts", self.snap_after_cuts, 0,
+                                                100))
+
+
+@dataclass(frozen=True)
+class Scheme(_Params):
+    """The solution scheme of a step: coupling of u and d, time discretisation, viscous
+    update, the start point of each step and the local solve.
+
+    Parameters
+    ----------
+    coupling : str
+        ``"coupled"``: projected Newton on (u, d) together (a step whose coupled Hessian is
+        indefinite falls back to the alternation); ``"staggered"``: u and d alternately
+        until d settles (the paper's Appendix).
+    time : str
+        ``"bdf2"``: variable-step BDF2 in the damage rate and the viscous flow (second order;
+        the first step of each phase is backward Euler); ``"euler"``: backward Euler (first
+        order, the paper's scheme).
+    viscous : str
+        ``"implicit"``: ``Cv`` condensed out of the step (the normalised backward-Euler or
+        BDF2 update); ``"rk5"``: the paper's Appendix, Lawson's explicit fifth-order
+        Runge-Kutta update with per-point sub-steps, alternated with the u solve until u
+        settles (needs ``coupling = "staggered"``).
+    predictor : bool
+        Start each step from the extrapolation of the last states (within a phase); the
+        solution does not depend on it, only the iteration count.
+    predictor_d_max : float
+        With ``predictor``: the extrapolated ``d`` of a dof is at most
+        ``max(d_n, predictor_d_max)``, in ``[0, 1]``; 0 extrapolates ``u`` only.
+    predictor_d_order : int
+        With ``predictor``: the order of ``d``'s extrapolation, 1 (linear) or 2 (quadratic,
+        through three states, from a phase's third step on).
+    local_radius : float
+        ``coupling = "coupled"``: each coupled solve first minimises over the dofs interior
+        to the elements within this distance (in ``l_f``) of the damage front, the others
+        fixed; 0 switches it off.  In ``[0, 100]``; the solution does not depend on it.
+    pattern_rings : int
+        ``coupling = "coupled"`` with ``sparsecholesky``: the factorised pattern holds the
+        free d-dofs and this many rings of neighbours, analysed anew only when a free d-dof
+        leaves it; 0 follows the active set.  In ``[0, 100]``.
+    rk_safety : float
+        ``viscous = "rk5"``: fraction of the stability limit a sub-step may use, in
+        ``(0, 1]``.
+    """
+
+    SECTION: ClassVar[str] = "solver.scheme"
+    UNITS: ClassVar[dict] = {"local_radius": "length"}
+
+    coupling: str = "coupled"
+    time: str = "bdf2"
+    viscous: str = "implicit"
+    predictor: bool = True
+    predictor_d_max: float = 1.0
+    predictor_d_order: int = 2
+    local_radius: float = 1.5
+    pattern_rings: int = 3
+    rk_safety: float = 0.9
+
+    def __post_init__(self):
+        o = self.SECTION
+        check_choice(o, "coupling", self.coupling, {"staggered", "coupled"})
+        check_choice(o, "time", self.time, {"euler", "bdf2"})
+        check_choice(o, "viscous", self.viscous, {"implicit", "rk5"})
+        if self.viscous == "rk5" and self.coupling != "staggered":
+            raise ParameterError(f"{o}.viscous = 'rk5' needs {o}.coupling = 'staggered' (the "
+                                 f"u-Cv alternation of the paper's Appendix), not "
+                                 f"{self.coupling!r}", f"{o}.viscous")
+        _set(self, "predictor", check_bool(o, "predictor", self.predictor))
+        _set(self, "predictor_d_max", check_real(o, "predictor_d_max", self.predictor_d_max,
+                                                 0.0, 1.0))
+        _set(self, "predictor_d_order", check_int(o, "predictor_d_order",
+                                                  self.predictor_d_order, 1, 2))
         _set(self, "local_radius", check_real(o, "local_radius", self.local_radius, 0.0, 100.0))
-        _set(self, "local_tol_factor", check_real(o, "local_tol_factor", self.local_tol_factor,
-                                                  1.0, 1e6))
-        _set(self, "linear_solver", check_choice(o, "linear_solver", self.linear_solver,
-                                                 {"sparsecholesky", "umfpack", "pardiso"}))
+        _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
+        _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
+                                           lo_open=True))
+
+
+@dataclass(frozen=True)
+class Backend(_Params):
+    """How the forms are evaluated and the linear systems solved (the results do not depend on
+    it beyond round-off).
+
+    Parameters
+    ----------
+    linear_solver : str
+        Sparse direct solver of the Newton systems: ``"sparsecholesky"``, ``"umfpack"`` or
+        ``"pardiso"`` (needs the ``mkl`` package).
+    compile : str
+        ``"real"``: the forms as C++ code (2.5-4x faster assembly for 5-10 s of compilation
+        per form at start-up; without a C++ compiler the run falls back to ``"fast"`` with a
+        warning); ``"fast"``: NGSolve's expression compiler, no start-up cost; ``"none"``:
+        interpreted.
+    """
+
+    SECTION: ClassVar[str] = "solver.backend"
+
+    linear_solver: str = "sparsecholesky"
+    compile: str = "real"
+
+    def __post_init__(self):
+        o = self.SECTION
+        check_choice(o, "linear_solver", self.linear_solver,
+                     {"sparsecholesky", "umfpack", "pardiso"})
+        check_choice(o, "compile", self.compile, {"none", "fast", "real"})
+
+
+@dataclass(frozen=True)
+class Solver(_Params):
+    """The numerics of a run, grouped by what they control.
+
+    Parameters
+    ----------
+    tolerances : Tolerances
+        When the nonlinear solves converge.
+    steps : StepControl
+        The adaptive time step.
+    scheme : Scheme
+        Coupling, time discretisation, viscous update, predictor, local solve.
+    backend : Backend
+        Compilation of the forms and the linear solver.
+
+    The defaults are the recommended numerics of the membrane studies (coupled projected
+    Newton, BDF2, the damage change per step 0.1, the local solve at the damage front); the
+    bar runs use the staggered scheme with backward Euler (:func:`staggered_solver`), and the
+    scheme of the paper's Appendix is a preset of the cutting study
+    (:mod:`ngvpf.studies.cutting`), the benchmarks' baseline.
+    """
+
+    SECTION: ClassVar[str] = "solver"
+
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    steps: StepControl = field(default_factory=StepControl)
+    scheme: Scheme = field(default_factory=Scheme)
+    backend: Backend = field(default_factory=Backend)
+
+    def __post_init__(self):
+        _check_nested(self, self.nested())
+
+    def changed(self, **groups) -> Solver:
+        """A copy with fields of the groups changed, e.g. ``changed(steps={"dt_max": 0.1})``."""
+        return Solver.from_dict(merge(self.to_dict(), groups))
+
+
+def staggered_solver(**groups) -> Solver:
+    """The staggered u-d alternation with backward Euler, the numerics of the bar runs: Newton
+    to a squared decrement of 1e-20 |E| (the 1D systems are small), the first step 1e-2 and
+    at most 1, ``d`` changing by at most 0.1 per step (aim 0.05), no local solve, NGSolve's
+    expression compiler; ``groups`` replace fields of a group, e.g.
+    ``steps={"balance_tol": 0.02}``."""
+    base = {"tolerances": {"newton_tol": 1e-20},
+            "steps": {"dt0": 1e-2, "dt_max": 1.0, "dd_max": 0.1, "dd_target": 0.05},
+            "scheme": {"coupling": "staggered", "time": "euler", "predictor_d_order": 1,
+                       "local_radius": 0.0},
+            "backend": {"compile": "fast"}}
+    return Solver.from_dict(merge(base, groups))
+
+
+def merge(base: Mapping, changes: Mapping) -> dict:
+    """``base`` with ``changes`` merged in, table by table (a non-table value replaces)."""
+    out = dict(base)
+    for k, v in changes.items():
+        out[k] = merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k),
+                                                                           Mapping) else v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# output
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Output(_Params):
+    """Field output of a run: a ParaView time series (``fields/fields.pvd`` of VTU files with
+    u, d and the derived fields) written at a chosen cadence.  It does not change the run:
+    a run may be resumed with other output settings.
+
+    Parameters
+    ----------
+    every : int
+        Write the fields every this many accepted steps, in ``[0, 1000000]``; 0: not by count.
+    at_times : list of float
+        Write the fields at the first accepted step at or after each of these times (in
+        ``tau_d``).
+    at_crack_lengths : list of float
+        Membrane runs: write the fields when the crack tip passes each of these lengths (in
+        ``l_f``), with a figure of the fields around the tip and the vertex values (``.npz``)
+        that the tip-field figures of the cutting studies read.
+    at_end : bool
+        Write the fields of the final state.
+    vtk : bool
+        Write the VTU files (``false``: only the figures and ``.npz`` of
+        ``at_crack_lengths``).
+    """
+
+    SECTION: ClassVar[str] = "output"
+    UNITS: ClassVar[dict] = {"at_times": "time", "at_crack_lengths": "length"}
+
+    every: int = 0
+    at_times: tuple = ()
+    at_crack_lengths: tuple = ()
+    at_end: bool = True
+    vtk: bool = True
+
+    def __post_init__(self):
+        o = self.SECTION
+        _set(self, "every", check_int(o, "every", self.every, 0, 1000000))
+        _set(self, "at_times", check_reals(o, "at_times", self.at_times))
+        _set(self, "at_crack_lengths", check_reals(o, "at_crack_lengths",
+                                                   self.at_crack_lengths, 0.0, lo_open=True))
+        _set(self, "at_end", check_bool(o, "at_end", self.at_end))
+        _set(self, "vtk", check_bool(o, "vtk", self.vtk))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -474,18 +738,24 @@ class BarGeometry(_Params):
     length : float
         ``L`` (in ``l_f``), in ``[4, 1e4]``; must exceed ``2 fine_half_width``.
     h_fine : float
-        Element size around the centre, in ``(0, 0.5]`` (``l_f`` is the band width).
+        Element size around the centre (in ``l_f``), in ``(0, 0.5]``.
     fine_half_width : float
-        Half width of the uniformly fine zone around ``L/2``.
+        Half width of the uniformly fine zone around ``L/2`` (in ``l_f``).
     h_coarse : float
-        Largest element size towards the ends (>= ``h_fine``).
+        Largest element size towards the ends (in ``l_f``), at least ``h_fine``.
     grading : float
         Growth factor of the element size between the two zones, in ``[1, 2]``.
     weak_width : float
-        Width of the weak spot at the centre (nodes sit on its edges), in ``[h_fine, 1]``.
+        Width of the weak spot at the centre (in ``l_f``; nodes sit on its edges), in
+        ``[h_fine, 1]``.
     weak_factor : float
         Modulus factor in the weak spot (0.99: the paper's 1 % reduction), in ``(0, 1]``.
     """
+
+    SECTION: ClassVar[str] = "geometry"
+    UNITS: ClassVar[dict] = {"length": "length", "h_fine": "length",
+                             "fine_half_width": "length", "h_coarse": "length",
+                             "weak_width": "length"}
 
     length: float = 40.0
     h_fine: float = 0.02
@@ -496,7 +766,7 @@ class BarGeometry(_Params):
     weak_factor: float = 0.99
 
     def __post_init__(self):
-        o = "BarGeometry"
+        o = self.SECTION
         _set(self, "length", check_real(o, "length", self.length, 4.0, 1e4))
         _set(self, "h_fine", check_real(o, "h_fine", self.h_fine, 0.0, 0.5, lo_open=True))
         _set(self, "fine_half_width", check_real(o, "fine_half_width", self.fine_half_width,
@@ -514,35 +784,40 @@ class BarGeometry(_Params):
 class BarLoading(_Params):
     """Right-end displacement of the bar (left end fixed).
 
-    ``kind = "rate"``: ``u(L) = L (exp(rate t) - 1)``, a constant stretch rate ``rate``
-    (in ``1/tau_d``), until rupture.  ``kind = "relaxation"``: the stretch rises at the constant
-    rate ``log(stretch)/ramp_time`` to ``stretch`` and is then held for ``hold_time``.
+    ``kind = "rate"``: ``u(L) = L (exp(rate t) - 1)``, a constant stretch rate ``rate``,
+    until rupture.  ``kind = "relaxation"``: the stretch rises at the constant rate
+    ``log(stretch)/ramp_time`` to ``stretch`` and is then held for ``hold_time``.
 
     Parameters
     ----------
     kind : str
         ``"rate"`` or ``"relaxation"``.
     rate : float
-        Stretch rate ``e0`` (``kind = "rate"``), in ``(0, 1e3]``.
+        Stretch rate ``e0`` (``kind = "rate"``, in ``1/tau_d``), in ``(0, 1e3]``.
     stretch : float
         Held stretch (``kind = "relaxation"``), in ``(1, 100]``.
-    ramp_time, hold_time : float
-        Ramp and hold durations (``kind = "relaxation"``), positive.
+    ramp_time : float
+        Duration of the ramp (``kind = "relaxation"``, in ``tau_d``), positive.
+    hold_time : float
+        Duration of the hold (``kind = "relaxation"``, in ``tau_d``), positive.
     dlog_max : float
         Largest change of ``log(stretch)`` in one step while loading, in ``(0, 0.1]``.
     hold_dt : float
-        Largest time step during the hold of a relaxation test.
+        Largest time step during the hold of a relaxation test (in ``tau_d``), positive.
     stretch_max : float
-        A rate run ends at this stretch if it has not ruptured before (the summary says so).
+        A rate run ends at this stretch if it has not ruptured before, above 1.
     stop_stress_ratio : float
         Rupture: the run ends when ``d`` has reached 1 and the stress has fallen below this
         fraction of its peak, in ``(0, 0.5]``.
     stop : str
-        When a rate run ends: ``"rupture"`` (default), ``"peak"`` (the stress has fallen to
-        90 % of its peak) or ``"onset"`` (the yield function has crossed zero); the shorter
-        ones serve
+        When a rate run ends: ``"rupture"``, ``"peak"`` (the stress has fallen to 90 % of its
+        peak) or ``"onset"`` (the yield function has crossed zero); the shorter ones serve
         convergence checks of the onset and peak values.
     """
+
+    SECTION: ClassVar[str] = "loading"
+    UNITS: ClassVar[dict] = {"rate": "rate", "ramp_time": "time", "hold_time": "time",
+                             "hold_dt": "time"}
 
     kind: str = "rate"
     rate: float = 0.1
@@ -556,16 +831,17 @@ class BarLoading(_Params):
     stop: str = "rupture"
 
     def __post_init__(self):
-        o = "BarLoading"
-        check_choice(o, "stop", self.stop, {"rupture", "peak", "onset"})
+        o = self.SECTION
         check_choice(o, "kind", self.kind, {"rate", "relaxation"})
+        check_choice(o, "stop", self.stop, {"rupture", "peak", "onset"})
         _set(self, "rate", check_real(o, "rate", self.rate, 0.0, 1e3, lo_open=True))
         _set(self, "stretch", check_real(o, "stretch", self.stretch, 1.0, 100.0, lo_open=True))
         _set(self, "ramp_time", check_real(o, "ramp_time", self.ramp_time, 0.0, lo_open=True))
         _set(self, "hold_time", check_real(o, "hold_time", self.hold_time, 0.0, lo_open=True))
         _set(self, "dlog_max", check_real(o, "dlog_max", self.dlog_max, 0.0, 0.1, lo_open=True))
         _set(self, "hold_dt", check_real(o, "hold_dt", self.hold_dt, 0.0, lo_open=True))
-        _set(self, "stretch_max", check_real(o, "stretch_max", self.stretch_max, 1.0, lo_open=True))
+        _set(self, "stretch_max", check_real(o, "stretch_max", self.stretch_max, 1.0,
+                                             lo_open=True))
         _set(self, "stop_stress_ratio", check_real(o, "stop_stress_ratio",
                                                    self.stop_stress_ratio, 0.0, 0.5, lo_open=True))
 
@@ -584,42 +860,41 @@ class MembraneGeometry(_Params):
 
     Parameters
     ----------
-    half_width, height : float
-        ``b/2`` and ``h`` (paper: 40 and 100), in ``l_f``.
+    half_width : float
+        ``b/2`` (paper: 40), in ``l_f``, in ``[1, 1e4]``.
+    height : float
+        ``h`` (paper: 100), in ``l_f``, in ``[1, 1e4]``.
     crack_length : float
-        Initial crack length ``a0`` (paper: 10), in ``(0, height)``.
+        Initial crack length ``a0`` (paper: 10, in ``l_f``), in ``(0, height)``.
     band_width : float
-        Width of the refined band, at least 0.5 (the half damage band), at most
+        Width of the refined band (in ``l_f``), at least 0.5 (the half damage band), at most
         ``half_width``.
     band_h : float
-        Element size in the band; at most ``l_f/2`` (refused above), a warning above ``l_f/4``.
+        Element size in the band, along the crack line (in ``l_f``); at most 0.5, a warning
+        above 0.25.
     coarse_h : float
-        Element size away from the band, at least ``band_h``.
+        Element size away from the band (in ``l_f``), at least ``band_h``.
     grading : float
         Netgen's mesh grading in ``(0, 1]`` (smaller: slower growth of the elements).
-    band_mesh : {"free", "structured"}
-        How the band is meshed.  ``free``: by netgen (unstructured triangles of size
-        ``band_h``).  ``structured``: squares of side ``band_h`` or a little less (the width
-        and both parts of the height, below and above ``crack_length``, divided into whole
-        numbers of cells), each cut into two triangles by a diagonal (``band_diagonal``);
-        the rest is meshed by netgen through the band's nodes.  A crack running up the band
-        then meets the same mesh every ``band_h``, so the discrete fracture energy per unit
-        length no longer depends on how an unstructured mesh happens to lie along the path.
+    band_mesh : str
+        ``"free"``: the band meshed by netgen (unstructured triangles of size ``band_h``);
+        ``"structured"``: cells of ``band_h_across x band_h`` (or a little less, whole
+        numbers of cells), each cut into two triangles by a diagonal (``band_diagonal``), the
+        rest meshed by netgen through the band's nodes.
+    band_diagonal : str
+        The diagonal of a structured band's cells: ``"rising"``, ``"falling"`` or
+        ``"alternating"`` (the two in a checkerboard, which the mirror in the crack direction
+        maps onto itself).
     band_h_across : float or None
-        Column width of a structured band (the element size across the crack line), like
-        ``band_h`` at most ``l_f/2`` (a warning above ``l_f/4``); ``None`` means ``band_h``
-        (squares).  Otherwise the cells are rectangles ``band_h_across x band_h``.  The
-        paper's specimen as shipped (``geometries/pure_shear.toml``) uses 0.154 across
-        0.25 along, where the errors of the two sizes nearly cancel; these dataclass
-        defaults are netgen's band h 0.25.
-    band_diagonal : {"alternating", "rising", "falling"}
-        The diagonal that cuts the squares of a structured band: ``rising`` from the lower
-        left corner to the upper right one (the crack runs upwards), ``falling`` the mirror
-        image, ``alternating`` the two in a checkerboard (the "union jack" pattern), which the
-        mirror in the crack direction maps onto itself.  At band h 0.25 = l_f/4 the single
-        diagonals bias the crack strongly: rising ran at 5.4, falling arrested at a = 12.8
-        (elastic cutting case).
+        Column width of a structured band (the element size across the crack line, in
+        ``l_f``), at most 0.5 (a warning above 0.25); ``None`` (omitted in TOML) means
+        ``band_h`` (squares).
     """
+
+    SECTION: ClassVar[str] = "geometry"
+    UNITS: ClassVar[dict] = {k: "length" for k in ("half_width", "height", "crack_length",
+                                                   "band_width", "band_h", "coarse_h",
+                                                   "band_h_across")}
 
     half_width: float = 40.0
     height: float = 100.0
@@ -633,7 +908,7 @@ class MembraneGeometry(_Params):
     band_h_across: float | None = None
 
     def __post_init__(self):
-        o = "MembraneGeometry"
+        o = self.SECTION
         _set(self, "half_width", check_real(o, "half_width", self.half_width, 1.0, 1e4))
         _set(self, "height", check_real(o, "height", self.height, 1.0, 1e4))
         _set(self, "crack_length", check_real(o, "crack_length", self.crack_length, 0.0,
@@ -650,16 +925,16 @@ class MembraneGeometry(_Params):
         if self.band_h_across is not None:
             if self.band_mesh != "structured":
                 raise ParameterError(f"{o}.band_h_across = {self.band_h_across} needs "
-                                     f"band_mesh = 'structured' (got {self.band_mesh!r})")
+                                     f"{o}.band_mesh = 'structured' (got {self.band_mesh!r})",
+                                     f"{o}.band_h_across")
             _set(self, "band_h_across", check_real(o, "band_h_across", self.band_h_across, 0.0,
                                                    0.5, lo_open=True))
             if self.band_h_across > 0.25:
-                warnings.warn(f"MembraneGeometry.band_h_across = {self.band_h_across} is coarser "
-                              f"than l_f/4 across the crack line", stacklevel=3)
+                warnings.warn(f"{o}.band_h_across = {self.band_h_across} is coarser than l_f/4 "
+                              f"across the crack line", stacklevel=3)
         if self.band_h > 0.25:
-            warnings.warn(f"MembraneGeometry.band_h = {self.band_h} is coarser than l_f/4: the "
-                          f"damage band (width l_f) is resolved by fewer than 4 elements",
-                          stacklevel=3)
+            warnings.warn(f"{o}.band_h = {self.band_h} is coarser than l_f/4: the damage band "
+                          f"(width l_f) is resolved by fewer than 4 elements", stacklevel=3)
 
 
 @dataclass(frozen=True)
@@ -673,31 +948,33 @@ class CuttingLoading(_Params):
         Pre-stretch of the full width, in ``(1, 10]``; the homogeneous pure-shear energy must
         stay below the damage threshold ``3 chi/4``.
     prestretch_steps : int
-        Load steps of the quasi-static pre-stretch (the state is homogeneous: few suffice).
+        Load steps of the quasi-static pre-stretch (the state is homogeneous: few suffice),
+        in ``[1, 10000]``.
     insert_steps : int
-        Increments that raise ``d`` on the crack segment from 0 to 1.
+        Increments that raise ``d`` on the crack segment from 0 to 1, in ``[1, 10000]``.
     t_max : float
-        Largest propagation time (``tau_d``), a safeguard against a crack that stalls; the run
-        normally ends when the tip reaches ``a_stop``.  1000 lets the slowest cases of the
-        paper's grids (speeds ~0.1) cross the specimen.
+        Largest propagation time (in ``tau_d``), a safeguard against a crack that stalls;
+        the run normally ends when the tip reaches ``a_stop``.
     a_stop : float or None
-        Crack length that ends the run (default ``height - 5``).
+        Crack length that ends the run (in ``l_f``); ``None`` (omitted in TOML) means
+        ``height - 5``.
     tip_level : float
         Level of ``d`` that defines the crack tip on the symmetry edge, in ``(0, 1)``.
-    snapshots : tuple of float
-        Crack lengths at which the fields are written (VTK for ParaView, vertex data and a PNG
-        cropped around the tip).
     insert_viscous : str
         Viscous strain during the insertion of the cut: ``"frozen"`` (the paper: the cut is
-        instantaneous on the viscous time scale) or ``"relaxed"`` (Cv = C: a cut inserted slowly
-        enough for the material to relax; always used for tau = 0).
-    arrest_time, arrest_length : float
+        instantaneous on the viscous time scale) or ``"relaxed"`` (Cv = C; always used for
+        tau = 0).
+    arrest_time : float
         The crack counts as arrested, and the run ends, when its tip has advanced less than
-        ``arrest_length`` over the last ``max(arrest_time, 10 tau)`` of propagation (a pre-stretch
-        below the propagation threshold would otherwise step on to ``t_max``);
-        ``arrest_time = inf`` switches this off.  The summary then has ``arrested = true`` and
-        ``steady_speed = 0``.
+        ``arrest_length`` over the last ``max(arrest_time, 10 tau)`` of propagation (in
+        ``tau_d``); ``inf`` switches this off.
+    arrest_length : float
+        See ``arrest_time`` (in ``l_f``), at least 0.
     """
+
+    SECTION: ClassVar[str] = "loading"
+    UNITS: ClassVar[dict] = {"t_max": "time", "a_stop": "length", "arrest_time": "time",
+                             "arrest_length": "length"}
 
     lambda_pre: float = 2.0
     prestretch_steps: int = 4
@@ -705,22 +982,12 @@ class CuttingLoading(_Params):
     t_max: float = 1000.0
     a_stop: float | None = None
     tip_level: float = 0.5
-    snapshots: tuple = (50.0,)
     insert_viscous: str = "frozen"
     arrest_time: float = 50.0
     arrest_length: float = 0.01
 
     def __post_init__(self):
-        o = "CuttingLoading"
-        _set(self, "arrest_time", check_real(o, "arrest_time", self.arrest_time, 0.0,
-                                             lo_open=True, allow_inf=True))
-        _set(self, "arrest_length", check_real(o, "arrest_length", self.arrest_length, 0.0))
-        check_choice(o, "insert_viscous", self.insert_viscous, {"frozen", "relaxed"})
-        if not isinstance(self.snapshots, (tuple, list)):
-            raise ParameterError(f"{o}.snapshots must be a list of crack lengths, got "
-                                 f"{self.snapshots!r}")
-        _set(self, "snapshots", tuple(check_real(o, "snapshots", v, 0.0, lo_open=True)
-                                      for v in self.snapshots))
+        o = self.SECTION
         _set(self, "lambda_pre", check_real(o, "lambda_pre", self.lambda_pre, 1.0, 10.0,
                                             lo_open=True))
         _set(self, "prestretch_steps", check_int(o, "prestretch_steps", self.prestretch_steps,
@@ -731,6 +998,10 @@ class CuttingLoading(_Params):
             _set(self, "a_stop", check_real(o, "a_stop", self.a_stop, 0.0, lo_open=True))
         _set(self, "tip_level", check_real(o, "tip_level", self.tip_level, 0.0, 1.0,
                                            lo_open=True, hi_open=True))
+        check_choice(o, "insert_viscous", self.insert_viscous, {"frozen", "relaxed"})
+        _set(self, "arrest_time", check_real(o, "arrest_time", self.arrest_time, 0.0,
+                                             lo_open=True, allow_inf=True))
+        _set(self, "arrest_length", check_real(o, "arrest_length", self.arrest_length, 0.0))
 
 
 @dataclass(frozen=True)
@@ -742,24 +1013,30 @@ class PrenotchedLoading(_Params):
     Parameters
     ----------
     lambdadot : float
-        Stretch rate (per ``tau_d``), in ``(0, 10]``.
+        Stretch rate (in ``1/tau_d``), in ``(0, 10]``.
     dlam_max : float
         Largest stretch increment per step, in ``(0, 0.1]``.
     lambda_max : float
-        The run ends at this stretch at the latest.
+        The run ends at this stretch at the latest, in ``(1, 20]``.
     stop_ratio : float
         The run ends when the nominal stress has fallen below this fraction of its peak
         ("well past the peak"), in ``(0, 1)``.
     onset_margin : float
         Damage onset is the first step with ``d > onset_level`` at a point more than this
-        distance above the pre-crack tip (beyond the AT1 halo of the prescribed crack).
+        distance (in ``l_f``) above the pre-crack tip (beyond the AT1 halo of the prescribed
+        crack), at least 0.
     onset_level : float
-        See ``onset_margin``.
+        See ``onset_margin``; in ``(0, 1)``.
     tip_level : float
-        Level of ``d`` that defines the crack tip on the symmetry edge.
+        Level of ``d`` that defines the crack tip on the symmetry edge, in ``(0, 1)``.
     profile_length : float
-        Length of the line ahead of the tip along which the stress profiles are taken.
+        Length of the line ahead of the tip along which the stress profiles are taken (in
+        ``l_f``), positive.
     """
+
+    SECTION: ClassVar[str] = "loading"
+    UNITS: ClassVar[dict] = {"lambdadot": "rate", "onset_margin": "length",
+                             "profile_length": "length"}
 
     lambdadot: float = 0.01
     dlam_max: float = 0.005
@@ -771,7 +1048,7 @@ class PrenotchedLoading(_Params):
     profile_length: float = 20.0
 
     def __post_init__(self):
-        o = "PrenotchedLoading"
+        o = self.SECTION
         _set(self, "lambdadot", check_real(o, "lambdadot", self.lambdadot, 0.0, 10.0,
                                            lo_open=True))
         _set(self, "dlam_max", check_real(o, "dlam_max", self.dlam_max, 0.0, 0.1, lo_open=True))
@@ -791,106 +1068,137 @@ class PrenotchedLoading(_Params):
 # ---------------------------------------------------------------------------------------------
 # run configurations (one per kind of study); ``kind`` selects the case in the runner
 # ---------------------------------------------------------------------------------------------
+def _check_nested(obj, types: dict):
+    for name, cls in types.items():
+        v = getattr(obj, name)
+        if v is None and name == "physical":
+            continue
+        if not isinstance(v, cls):
+            raise ParameterError(f"{type(obj).__name__}.{name} must be a {cls.__name__}, "
+                                 f"got {type(v).__name__}", name)
+
+
+class _Run(_Params):
+    """What the three run configurations share: the sections, and the consistency of the
+    physical constants with the material."""
+
+    def _check_run(self, kind: str):
+        _check_nested(self, self.nested())
+        check_choice("", "kind", self.kind, {kind})
+        if self.physical is not None:
+            want = self.physical.material(self.material.residual)
+            for k in ("beta", "chi", "tau"):
+                a, b = getattr(self.material, k), getattr(want, k)
+                if not (a == b or (math.isfinite(a) and math.isfinite(b)
+                                   and abs(a - b) <= 1e-9 * max(abs(a), abs(b)))):
+                    raise ParameterError(
+                        f"material.{k} = {a!r} contradicts the physical constants, which give "
+                        f"{b!r}; give one or the other (or both consistently)", f"material.{k}")
+
+    @property
+    def damage(self) -> bool:
+        return self.material.damage
+
+
 @dataclass(frozen=True)
-class BarRun(_Params):
-    """A 1D bar run: material, geometry, discretisation, solver, loading."""
+class BarRun(_Run):
+    """A 1D bar run (paper Section 4).
+
+    Parameters
+    ----------
+    kind : str
+        ``"bar"``.
+    """
 
     material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=10.0))
     geometry: BarGeometry = field(default_factory=BarGeometry)
     discretisation: Discretisation = field(default_factory=Discretisation)
-    solver: Solver = field(default_factory=Solver)
+    solver: Solver = field(default_factory=lambda: staggered_solver())
     loading: BarLoading = field(default_factory=BarLoading)
+    output: Output = field(default_factory=lambda: Output(at_end=False, vtk=False))
+    physical: Physical | None = None
     kind: str = "bar"
 
     def __post_init__(self):
-        _check_nested(self, {"material": Material, "geometry": BarGeometry,
-                             "discretisation": Discretisation, "solver": Solver,
-                             "loading": BarLoading})
-        check_choice("BarRun", "kind", self.kind, {"bar"})
+        self._check_run("bar")
 
 
 @dataclass(frozen=True)
-class CuttingRun(_Params):
-    """A relaxed-sample cutting run on the half pure-shear membrane."""
+class CuttingRun(_Run):
+    """A relaxed-sample cutting run on the half pure-shear membrane (paper Section 5.2).
+
+    Parameters
+    ----------
+    kind : str
+        ``"cutting"``.
+    """
 
     material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=0.0))
     geometry: MembraneGeometry = field(default_factory=MembraneGeometry)
     discretisation: Discretisation = field(default_factory=Discretisation)
-    solver: Solver = field(default_factory=lambda: Solver(dt0=1e-3, dt_max=0.05))
+    solver: Solver = field(default_factory=Solver)
     loading: CuttingLoading = field(default_factory=CuttingLoading)
+    output: Output = field(default_factory=Output)
+    physical: Physical | None = None
     kind: str = "cutting"
 
     def __post_init__(self):
-        _check_nested(self, {"material": Material, "geometry": MembraneGeometry,
-                             "discretisation": Discretisation, "solver": Solver,
-                             "loading": CuttingLoading})
-        check_choice("CuttingRun", "kind", self.kind, {"cutting"})
+        self._check_run("cutting")
         lam = self.loading.lambda_pre
         psi_pre = 0.5 * (lam ** 2 + lam ** -2 - 2)
         if self.material.damage and psi_pre >= 0.75 * self.material.chi:
             raise ParameterError(
-                f"CuttingLoading.lambda_pre = {lam!r} stores psi_pre = {psi_pre:.4g} >= "
+                f"loading.lambda_pre = {lam!r} stores psi_pre = {psi_pre:.4g} >= "
                 f"3 chi/4 = {0.75 * self.material.chi:.4g}: the intact specimen would damage "
-                f"during the pre-stretch")
+                f"during the pre-stretch", "loading.lambda_pre")
         a_stop = self.loading.a_stop
         if a_stop is not None and not (self.geometry.crack_length < a_stop
                                        <= self.geometry.height):
-            raise ParameterError(f"CuttingLoading.a_stop = {a_stop!r} is out of range; allowed "
-                                 f"range ({self.geometry.crack_length}, {self.geometry.height}]")
+            raise ParameterError(f"loading.a_stop = {a_stop!r} is out of range; allowed "
+                                 f"range ({self.geometry.crack_length}, {self.geometry.height}]",
+                                 "loading.a_stop")
 
 
 @dataclass(frozen=True)
-class PrenotchedRun(_Params):
-    """A pre-notched stretching run on the half pure-shear membrane."""
+class PrenotchedRun(_Run):
+    """A pre-notched stretching run on the half pure-shear membrane (paper Section 5.3).
+
+    Parameters
+    ----------
+    kind : str
+        ``"prenotched"``.
+    """
 
     material: Material = field(default_factory=lambda: Material(beta=5.0, chi=15.0, tau=0.1))
     geometry: MembraneGeometry = field(default_factory=MembraneGeometry)
     discretisation: Discretisation = field(default_factory=Discretisation)
-    solver: Solver = field(default_factory=lambda: Solver(dt0=1e-3, dt_max=10.0))
+    solver: Solver = field(default_factory=lambda: Solver(steps=StepControl(dt_max=50.0)))
     loading: PrenotchedLoading = field(default_factory=PrenotchedLoading)
+    output: Output = field(default_factory=Output)
+    physical: Physical | None = None
     kind: str = "prenotched"
 
     def __post_init__(self):
-        _check_nested(self, {"material": Material, "geometry": MembraneGeometry,
-                             "discretisation": Discretisation, "solver": Solver,
-                             "loading": PrenotchedLoading})
-        check_choice("PrenotchedRun", "kind", self.kind, {"prenotched"})
+        self._check_run("prenotched")
         if not self.material.damage:
-            raise ParameterError("PrenotchedRun needs damage: Material.chi must be finite")
+            raise ParameterError("a pre-notched run needs damage: material.chi must be finite",
+                                 "material.chi")
 
-
-def _check_nested(obj, types: dict):
-    for name, cls in types.items():
-        v = getattr(obj, name)
-        if not isinstance(v, cls):
-            raise ParameterError(f"{type(obj).__name__}.{name} must be a {cls.__name__}, "
-                                 f"got {type(v).__name__}")
-
-
-_SUBTYPES: dict = {("BarRun", "material"): Material, ("BarRun", "geometry"): BarGeometry,
-                   ("BarRun", "discretisation"): Discretisation, ("BarRun", "solver"): Solver,
-                   ("BarRun", "loading"): BarLoading,
-                   ("CuttingRun", "material"): Material,
-                   ("CuttingRun", "geometry"): MembraneGeometry,
-                   ("CuttingRun", "discretisation"): Discretisation,
-                   ("CuttingRun", "solver"): Solver, ("CuttingRun", "loading"): CuttingLoading,
-                   ("PrenotchedRun", "material"): Material,
-                   ("PrenotchedRun", "geometry"): MembraneGeometry,
-                   ("PrenotchedRun", "discretisation"): Discretisation,
-                   ("PrenotchedRun", "solver"): Solver,
-                   ("PrenotchedRun", "loading"): PrenotchedLoading}
 
 #: run configurations by their ``kind``
 RUNS: dict = {"bar": BarRun, "cutting": CuttingRun, "prenotched": PrenotchedRun}
 
+#: the fields (``(section, field)``) that only limit how long a run goes on, or what it writes:
+#: a run resumed with other values of them is the same run
+TIME_LIMIT = (("loading", "t_max"),)
+OUTPUT_FIELDS = tuple(("output", f.name) for f in dataclasses.fields(Output))
+RESUME_FREE = TIME_LIMIT + (("loading", "a_stop"),) + OUTPUT_FIELDS
+
 
 def describes(stored: Mapping[str, Any], config, free=()) -> bool:
     """Whether the stored (JSON) configuration ``stored`` describes the run ``config``, up to
-    the fields ``free`` (``(section, field)`` pairs, e.g. ``("loading", "a_stop")``).
-
-    Both are read through the dataclasses, so a file written before a field was added (with
-    a default that keeps the old behaviour) still describes the same run; an unreadable one
-    does not."""
+    the fields ``free`` (``(section, field)`` pairs, e.g. ``("loading", "a_stop")``); an
+    unreadable one does not."""
     try:
         old = run_from_dict(stored)
     except (ParameterError, TypeError, ValueError):
@@ -907,7 +1215,10 @@ def describes(stored: Mapping[str, Any], config, free=()) -> bool:
 
 def run_from_dict(data: Mapping[str, Any]):
     """The run configuration described by ``data`` (its ``kind`` selects the class)."""
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"a run configuration is a table, got {type(data).__name__}")
     kind = data.get("kind")
     if kind not in RUNS:
-        raise ParameterError(f"run kind {kind!r} is not one of {sorted(RUNS)}")
-    return RUNS[kind].from_dict(data)
+        raise ParameterError(f"kind = {kind!r} is not one of {sorted(RUNS)}"
+                             + (suggest(kind, RUNS) if isinstance(kind, str) else ""), "kind")
+    return RUNS[kind].from_dict(data, "")

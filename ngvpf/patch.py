@@ -12,8 +12,8 @@ cost of the patch; the global iterations that follow correct the smooth rest
 """
 from __future__ import annotations
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 

@@ -1,33 +1,41 @@
 """The paper's figures, drawn from results on disk (history CSVs, summaries, profiles).
 
-Every function takes data, returns nothing and writes a PNG atomically; the physics knows
-nothing of this module.
+Every function takes data and returns a :class:`matplotlib.figure.Figure`; given a ``path``
+it also writes the figure there (atomically).  The figures are made without ``pyplot``, so
+importing this module selects no backend: a notebook shows the returned figure, a script
+saves it.  The physics knows nothing of this module.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import measure  # noqa: E402
-from .results import save_figure  # noqa: E402
+from . import measure
+from .results import save_figure
 
 
-def _done(fig, path):
+def _subplots(*args, figsize=None, **kw):
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)
+
+
+def save(fig: Figure, path) -> Figure:
+    """Write ``fig`` to ``path`` (its suffix gives the format)."""
     save_figure(fig, Path(path))
-    plt.close(fig)
+    return fig
 
 
-def bar_relaxation(curves: dict, fits: dict, path):
+def _done(fig: Figure, path) -> Figure:
+    return fig if path is None else save(fig, path)
+
+
+def bar_relaxation(curves: dict, fits: dict, path=None):
     """Fig. 4: (a) stretch and (b) nominal stress vs t/tau_v for each held level, with the
     exponential fit of the start dashed.  ``curves[level] = (t, stretch, stress)``;
     ``fits[level] = (t0, P_inf, A, tau_a)``."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax1, ax2) = _subplots(1, 2, figsize=(10, 4))
     for lev, (t, lam, P) in curves.items():
         line, = ax1.plot(t, lam, label=f"$\\lambda$ = {lev:g}")
         ax2.plot(t, P, color=line.get_color(), label=f"$\\lambda$ = {lev:g}")
@@ -39,10 +47,10 @@ def bar_relaxation(curves: dict, fits: dict, path):
     ax2.set_xlabel("$t/\\tau_v$"), ax2.set_ylabel("nominal stress $P/\\mu_{eq}$")
     ax1.set_title("(a) applied stretch"), ax2.set_title("(b) relaxation, exp. fit dashed")
     ax2.legend()
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: dict, path):
+def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: dict, path=None):
     """Fig. 5: (a) nominal stress vs stretch per rate with the soft (mu_eq) and hard
     (mu_eq + mu_neq) elastic limits dashed, inset: damage profiles at rupture vs the AT1
     profile; (b) stretch and stress at damage onset vs rate.
@@ -50,7 +58,7 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     ``curves[rate] = (stretch, stress)``, ``onset = {"rate": [...], "stretch": [...],
     "stress": [...]}``, ``profiles[rate] = (x, d)``, ``limits = {"quasi_static": l,
     "instantaneous": l}`` (homogeneous onset stretches)."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4.5))
     lmax = max(float(np.max(c[0])) for c in curves.values())
     lam = np.linspace(1, lmax, 200)
     soft = lam - lam ** -2
@@ -58,7 +66,7 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     ax.plot(lam, (1 + beta) * soft, "k:", lw=0.8, label="hard limit $\\mu_{eq}+\\mu_{neq}$")
     for rate, (l, P) in curves.items():
         ax.plot(l, P, label=f"$\\dot\\epsilon_0\\tau_v$ = {rate:g}")
-    for r, l, P in zip(onset["rate"], onset["stretch"], onset["stress"]):
+    for l, P in zip(onset["stretch"], onset["stress"]):
         if l is not None:
             ax.plot(l, P, "k*", ms=8)
     ax.set_ylim(0, 1.15 * max(float(np.max(c[1])) for c in curves.values()))
@@ -69,7 +77,7 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     xs = np.linspace(-1.5, 1.5, 301)
     ins.plot(xs, np.where(np.abs(xs) <= 0.5, (1 - 2 * np.abs(xs)) ** 2, 0.0), "k", lw=1.5,
              label="AT1")
-    for rate, (x, d) in profiles.items():
+    for x, d in profiles.values():
         ins.plot(x, d, lw=1)
     ins.set_xlim(-1.5, 1.5), ins.set_ylim(0, 1.02)
     ins.set_xlabel("$x/\\ell_f$", fontsize=7), ins.set_ylabel("d", fontsize=7)
@@ -83,16 +91,16 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     b2.semilogx(rates, onset["stress"], "s-", color="C3")
     b2.set_ylabel("onset stress $P/\\mu_{eq}$", color="C3")
     bx.set_title("(b) damage onset (dashed/dotted: homogeneous limits)")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def crack_speed(t, a, summary: dict, path):
+def crack_speed(t, a, summary: dict, path=None):
     """Fig. 6: crack speed vs crack length with the three phases (acceleration, steady,
     final) shaded, and a(t)."""
     from .measure import local_speed, resample_by_length
     t = np.asarray(t, float)
     a = np.asarray(a, float)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax, bx) = _subplots(1, 2, figsize=(10, 4))
     if len(t) > 3 and a[-1] > a[0] + 2:
         ag, tg = resample_by_length(t, a, 0.5)
         v = local_speed(ag, tg, 4)
@@ -108,7 +116,7 @@ def crack_speed(t, a, summary: dict, path):
     ax.set_title("(a) crack speed (Fig. 6)")
     bx.plot(t, a)
     bx.set_xlabel("t / $\\tau_d$"), bx.set_ylabel("a / $\\ell_f$"), bx.set_title("(b) crack length")
-    _done(fig, path)
+    return _done(fig, path)
 
 
 FIELD_LABELS = {"d": "d", "udot": "$|\\dot u|$", "P_eq": "$P_{eq}$", "P_neq": "$P_{neq}$",
@@ -129,13 +137,15 @@ def _tip_window(data: dict, a: float, half_width: float, crop):
     return mtri.Triangulation(x, y, tri[keep]), x0, y0, h
 
 
-def membrane_fields(data: dict, a: float, half_width: float, path, title: str = "",
+def membrane_fields(data: dict, a: float, half_width: float, path=None, title: str = "",
                     names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"), crop=(10.0, 25.0)):
     """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
-    (the paper shows 10 x 25), the tip at 60 % of the height."""
+    (the paper shows 10 x 25), the tip at 60 % of the height.  A field that is zero to
+    round-off (``P_neq`` and ``psi_neq`` of an elastic run, about 1e-13) carries no
+    information and gets no panel."""
     tr, x0, y0, h = _tip_window(data, a, half_width, crop)
-    names = [n for n in names if n in data]
-    fig, axes = plt.subplots(1, len(names), figsize=(2.6 * len(names), 5))
+    names = [n for n in names if n in data and not _round_off(data[n])]
+    fig, axes = _subplots(1, len(names), figsize=(2.6 * len(names), 5))
     for ax, n in zip(np.atleast_1d(axes), names):
         c = ax.tripcolor(tr, data[n], shading="gouraud", cmap="viridis")
         ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h)
@@ -144,7 +154,13 @@ def membrane_fields(data: dict, a: float, half_width: float, path, title: str = 
         fig.colorbar(c, ax=ax, shrink=0.6)
     if title:
         fig.suptitle(title)
-    _done(fig, path)
+    return _done(fig, path)
+
+
+def _round_off(values, rel: float = 1e-9) -> bool:
+    """Whether ``values`` are all zero up to round-off (of order one quantities)."""
+    v = np.abs(np.asarray(values, dtype=float))
+    return bool(v.size == 0 or np.nanmax(v) <= rel)
 
 
 def _by(rows, key):
@@ -154,9 +170,9 @@ def _by(rows, key):
     return out
 
 
-def speed_vs_tau(rows, path):
+def speed_vs_tau(rows, path=None):
     """Fig. 7: steady crack speed vs tau for each beta (the elastic tau = 0 value dashed)."""
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig, ax = _subplots(figsize=(5.5, 4))
     el = [r for r in rows if r["tau"] == 0 and r["steady_speed"] is not None]
     for beta, rs in sorted(_by([r for r in rows if r["tau"] > 0], "beta").items()):
         rs = sorted((r for r in rs if r["steady_speed"] is not None), key=lambda r: r["tau"])
@@ -167,12 +183,12 @@ def speed_vs_tau(rows, path):
                    label=f"elastic ($\\tau$ = 0): {el[0]['steady_speed']:.3g}")
     ax.set_xlabel("$\\tau = \\tau_v/\\tau_d$"), ax.set_ylabel("steady crack speed $\\dot a$")
     ax.legend(fontsize=8), ax.set_title("Fig. 7: crack speed vs $\\tau$")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def tearing_vs_tau(rows, path):
+def tearing_vs_tau(rows, path=None):
     """Fig. 12: (a) Gamma, Gamma_v, Gamma_f vs tau per beta; (b) Gamma_v and Gamma_f vs speed."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4))
     ok = [r for r in rows if r["steady_speed"] is not None and r["tearing_energy"] is not None]
     for (beta, rs), ls in zip(sorted(_by([r for r in ok if r["tau"] > 0], "beta").items()),
                               ("-", "--", ":", "-.")):
@@ -193,12 +209,12 @@ def tearing_vs_tau(rows, path):
     bx.plot(v, [r["tearing_energy_fracture"] for r in ok], "C2^", label="$\\Gamma_f$")
     bx.set_xlabel("steady crack speed"), bx.set_ylabel("tearing energy parts")
     bx.legend(), bx.set_title("(b) vs crack speed")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def speed_vs_prestretch(rows, path):
+def speed_vs_prestretch(rows, path=None):
     """Fig. 13: steady crack speed vs (a) lambda_pre and (b) tearing energy, per (beta, tau)."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4))
     groups = _by(rows, "beta_tau") if rows and "beta_tau" in rows[0] else {}
     if not groups:
         for r in rows:
@@ -222,12 +238,12 @@ def speed_vs_prestretch(rows, path):
     ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("steady crack speed")
     bx.set_xlabel("tearing energy $\\Gamma$"), bx.set_ylabel("steady crack speed")
     ax.legend(fontsize=8), ax.set_title("(a) vs pre-stretch"), bx.set_title("(b) vs $\\Gamma$")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def tearing_vs_prestretch(rows, path):
+def tearing_vs_prestretch(rows, path=None):
     """Fig. 15: Gamma, Gamma_v, Gamma_f vs lambda_pre with eq. (25) as asterisks."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     groups = {}
     for r in rows:
         groups.setdefault((r["beta"], r["tau"]), []).append(r)
@@ -253,13 +269,13 @@ def tearing_vs_prestretch(rows, path):
     ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("tearing energy (half domain)")
     ax.legend(fontsize=7)
     ax.set_title("Fig. 15: $\\Gamma$, $\\Gamma_v$ (orange), $\\Gamma_f$ (green)")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
+def field_panels(panels, names, half_width, path=None, crop=(10.0, 25.0)):
     """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip."""
     n = len(panels)
-    fig, axes = plt.subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
+    fig, axes = _subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
     for i, (label, data) in enumerate(panels):
         for j, name in enumerate(names):
             ax = axes[i, j]
@@ -272,12 +288,12 @@ def field_panels(panels, names, half_width, path, crop=(10.0, 25.0)):
             ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h), ax.set_aspect("equal")
             fig.colorbar(c, ax=ax, shrink=0.6)
             ax.set_title(f"{FIELD_LABELS.get(name, name)}\n{label}", fontsize=7)
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def prenotched_curves(curves: dict, rows, tau, path):
+def prenotched_curves(curves: dict, rows, tau, path=None):
     """Figs. 17 / 18a: nominal stress vs stretch per rate; onset (star) and peak (circle)."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = _subplots(figsize=(6, 4.5))
     by_rate = sorted(rows, key=lambda r: r["lambdadot"])
     for (rate, (l, P)), row in zip(sorted(curves.items()), by_rate):
         line, = ax.plot(l, P, label=f"$\\dot\\lambda$ = {rate:g}")
@@ -287,13 +303,13 @@ def prenotched_curves(curves: dict, rows, tau, path):
     ax.set_xlabel("stretch $\\lambda$"), ax.set_ylabel("nominal stress $\\bar P$")
     ax.set_title(f"pre-notched, $\\tau$ = {tau:g} (* onset, o peak)")
     ax.legend(fontsize=8)
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def prenotched_powers(rows, regimes, path):
+def prenotched_powers(rows, regimes, path=None):
     """Fig. 18b: elastic power, viscous and fracture dissipation rates normalised by the
     external power, at onset (filled) and at the peak (open), vs the stretch rate."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     rows = sorted(rows, key=lambda r: r["lambdadot"])
     x = [r["lambdadot"] for r in rows]
     for key, st, lab in (("P_ela_rel", "-", "$P_{ela}$"), ("P_v_rel", ":", "$P_v$"),
@@ -309,12 +325,12 @@ def prenotched_powers(rows, regimes, path):
         ax.axvspan(hi, max(x) * 1.5, color="C2", alpha=0.12)
     ax.set_xlabel("$\\dot\\lambda$"), ax.set_ylabel("power / $P_{ext}$")
     ax.legend(fontsize=7, ncol=2), ax.set_title("Fig. 18b: powers (regimes shaded)")
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def prenotched_profiles(profiles: dict, path):
+def prenotched_profiles(profiles: dict, path=None):
     """Fig. 19: P, P_eq, P_neq (e1 x e1) along the symmetry edge ahead of the tip at the peak."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = _subplots(figsize=(6, 4))
     for (rate, pr), c in zip(sorted(profiles.items()), ("C0", "C1", "C2", "C3")):
         ax.plot(pr["s"], pr["P"], c + "-", label=f"P, $\\dot\\lambda$ = {rate:g}")
         ax.plot(pr["s"], pr["P_eq"], c + "--")
@@ -322,13 +338,13 @@ def prenotched_profiles(profiles: dict, path):
     ax.set_xlabel("distance ahead of the tip"), ax.set_ylabel("stress (e1 e1)")
     ax.set_title("Fig. 19: P (solid), $P_{eq}$ (dashed), $P_{neq}$ (dotted)")
     ax.legend(fontsize=8)
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def scaling(rows, slopes: dict, path):
+def scaling(rows, slopes: dict, path=None):
     """Time per coupled Newton iteration (and its parts) against dofs, log-log (bench)."""
     n = np.array([r["dofs"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig, ax = _subplots(figsize=(5.5, 4))
     for k, mk in (("iteration", "o-"), ("assembly", "s--"), ("factorisation", "^--"),
                   ("cv_update", "v:")):
         ax.loglog(n, [r[f"t_{k}_s"] for r in rows], mk, label=f"{k} (p = {slopes[k]:.2f})")
@@ -336,14 +352,14 @@ def scaling(rows, slopes: dict, path):
     ax.set_xlabel("dofs (u + d)")
     ax.set_ylabel("time [s]")
     ax.legend(fontsize=8)
-    _done(fig, path)
+    return _done(fig, path)
 
 
-def scaling_steps(cases: dict, path):
+def scaling_steps(cases: dict, path=None):
     """Wall time per propagation step and per Newton iteration against dofs, log-log, one
     colour per case, with the fitted exponents and a dofs^1.2 line from each case's coarsest
     band (bench, ``--steps``).  ``cases[name] = {"tau", "rows", "exponents"}``."""
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig, ax = _subplots(figsize=(5.5, 4))
     for i, c in enumerate(cases.values()):
         rows, p = c["rows"], c["exponents"]
         n = np.array([r["dofs"] for r in rows], dtype=float)
@@ -357,4 +373,4 @@ def scaling_steps(cases: dict, path):
     ax.set_xlabel("dofs (u + d)")
     ax.set_ylabel("wall time [s]")
     ax.legend(fontsize=7)
-    _done(fig, path)
+    return _done(fig, path)

@@ -22,7 +22,6 @@ import os
 import pickle
 import tempfile
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 

@@ -7,29 +7,38 @@ when a step cannot be completed, with the last good state as checkpoint and ``su
 with status ``failed`` and the reason (and re-raises the error).
 
 ``run(config, out, resume=True)`` continues from ``out/checkpoint.pkl`` as if the run had not
-stopped, also with a later time limit ``t_max`` or crack length ``a_stop`` (``RESUME_FREE``).
-An output directory that holds a different run is refused unless ``overwrite``.
+stopped, also with a later time limit ``t_max``, crack length ``a_stop`` or other output
+settings (:data:`~ngvpf.params.RESUME_FREE`).  An output directory that holds a different run
+is refused unless ``overwrite``.  Field snapshots go to ``out/fields/`` (:mod:`ngvpf.output`),
+the log to ``out/run.log``; the summary records where the numbers came from (ngvpf, NGSolve
+and Python versions, git revision, command line) and, for a run with physical constants, the
+results in SI units.
 """
 from __future__ import annotations
 
 import contextlib
 import os
+import platform
 import resource
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 
 from . import results
-from .params import ParameterError, describes
+from .config import summary_physical
+from .output import FieldOutput
+from .params import RESUME_FREE, ParameterError, describes
+from .progress import LOG, RunProgress, log_to_file
 from .stepper import StepFailure, Stepper
 
-
-#: summary keys that depend on the machine and its load, not on the computation; runs are
-#: compared without them (reproducibility, resume)
-MACHINE_KEYS = ("wall_time_s", "performance")
+#: summary keys that depend on the machine, its load or the session, not on the computation;
+#: runs are compared without them (reproducibility, resume)
+MACHINE_KEYS = ("wall_time_s", "performance", "provenance")
 
 
 class OutputDirError(ValueError):
@@ -37,7 +46,7 @@ class OutputDirError(ValueError):
 
 
 def case_for(config, mesh=None):
-    """The case (problem + phases + summary) of a run configuration."""
+    """The case (:class:`~ngvpf.problems.base.Case`) of a run configuration."""
     if config.kind == "bar":
         from .problems.bar import BarCase
         return BarCase(config, mesh=mesh)
@@ -47,18 +56,43 @@ def case_for(config, mesh=None):
     if config.kind == "prenotched":
         from .problems.membrane import PrenotchedCase
         return PrenotchedCase(config, mesh=mesh)
-    raise ParameterError(f"no case for run kind {config.kind!r}")
+    raise ParameterError(f"no case for run kind {config.kind!r}", "kind")
 
 
-#: the field that only limits how long a run goes on: a run resumed with another value, or one
-#: that ended for another reason, is the same run
-TIME_LIMIT = (("loading", "t_max"),)
-#: the fields a resume may change: the time limit and the crack length that ends a cutting run
-#: (neither enters the dynamics; a run that reached its old ``a_stop`` goes on to the new one)
-RESUME_FREE = TIME_LIMIT + (("loading", "a_stop"),)
+def git_revision() -> str | None:
+    """The git revision of the ngvpf source (``+dirty`` with local changes), when it is a
+    clone and git is there; else ``None``."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=5)
+        if rev.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=5)
+        return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
-def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
+def provenance(started: str | None = None) -> dict:
+    """Where a run's numbers come from: versions, revision, machine, command line and when
+    this session of the run started."""
+    from . import __version__
+    return {"ngvpf": __version__, "git": git_revision(), "ngsolve": ngs.__version__,
+            "python": platform.python_version(), "numpy": np.__version__,
+            "platform": platform.platform(), "host": platform.node(),
+            "command": [Path(sys.argv[0]).name, *sys.argv[1:]] if sys.argv else [],
+            "started": started or time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+
+#: the files of a run directory that a new run over it replaces
+RUN_FILES = ("history.csv", "summary.json", "checkpoint.pkl", "config.json", "run.log")
+
+
+def _prepare_dir(out: Path, config, overwrite: bool, resume: bool) -> bool:
+    """Make ``out`` ready for ``config``; returns whether the run resumes from a checkpoint
+    (``resume`` and one is there)."""
     cfg = config.to_dict()
     probe = out / ".write_test"
     try:
@@ -71,12 +105,12 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
     if resume:
         if not (out / "checkpoint.pkl").exists():
             raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
-        # a run may be continued with a later time limit (t_max) or crack length (a_stop),
-        # nothing else changed
+        # a run may be continued with a later time limit (t_max), crack length (a_stop) or
+        # other output settings, nothing else changed
         if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
                                                RESUME_FREE):
             raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
-        return          # config.json is rewritten once the checkpoint has been checked
+        return True     # config.json is rewritten once the checkpoint has been checked
     if cfg_file.exists() or (out / "history.csv").exists():
         old = results.read_json(cfg_file) if cfg_file.exists() else None
         same = old is not None and describes(old, config)
@@ -85,36 +119,45 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool):
             raise OutputDirError(f"output directory {out} already holds {what}; pass "
                                  f"overwrite=True (--overwrite) to replace it"
                                  + (" or resume=True (--resume) to continue it" if same else ""))
-        for name in ("history.csv", "summary.json", "checkpoint.pkl", "config.json"):
+        for name in RUN_FILES:
             p = out / name
             if p.exists():
                 p.unlink()
     results.write_json(cfg_file, cfg)
+    return False
 
 
 class Run:
     """State of one run: the case, the stepper and the output files."""
 
     def __init__(self, config, out: Path | None, checkpoint_every: int = 200,
-                 checkpoint_seconds: float = 300.0, log=None):
+                 checkpoint_seconds: float = 60.0, log=None, progress: bool = False,
+                 name: str = ""):
         self.config = config
         self.out = Path(out) if out is not None else None
         self.checkpoint_every = checkpoint_every
         self.checkpoint_seconds = checkpoint_seconds
         self.log = log
+        self.name = name
+        self.show_bar = progress
         self.phase_index = 0
         self.phase_started = False
         self.wall0 = time.perf_counter()
+        self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.wall_before = 0.0       # wall time of earlier sessions of a resumed run
         self._last_ckpt = time.perf_counter()
         self.history_file = None
         self.case = None
         self.stepper = None
+        self.fields = None
+        self.progress = None
+        self.checkpoint_time = 0.0   # wall time spent writing checkpoints (this session)
 
     # -- checkpoints -------------------------------------------------------------------------
     def checkpoint(self):
         if self.out is None:
             return
+        t0 = time.perf_counter()
         st, prob = self.stepper, self.case.problem
         state = {
             "config": self.config.to_dict(),
@@ -125,23 +168,28 @@ class Run:
                         "phase_steps": st.phase_steps,
                         "ledger": st.ledger.state(), "history": st.history},
             "problem": prob.state(),
-            "case": self.case.state() if hasattr(self.case, "state") else None,
+            "case": self.case.state(),
             "fields": prob.model.field_arrays(),
             "mesh": prob.mesh,
             "wall_time": self.wall_before + time.perf_counter() - self.wall0,
         }
         results.save_pickle(self.out / "checkpoint.pkl", state)
         self._last_ckpt = time.perf_counter()
+        self.checkpoint_time += self._last_ckpt - t0
 
     def _on_step(self, row):
         if self.history_file is not None:
             self.history_file.append(row)
-        hook = getattr(self.case, "on_step", None)
-        if hook is not None:
-            hook(row, self.stepper, self.out)
+        st = self.stepper
+        self.case.on_step(row, st)
+        if self.fields is not None:
+            prev = st.history[-2] if len(st.history) > 1 else None
+            self.fields.after_step(row, prev, self.case.problem._u_prev, row["dt"])
+        if self.progress is not None:
+            self.progress.update(row)
         if self.log is not None:
             self.log(row)
-        due = (self.stepper.step % self.checkpoint_every == 0
+        due = (st.step % self.checkpoint_every == 0
                or time.perf_counter() - self._last_ckpt > self.checkpoint_seconds)
         if due:
             self.checkpoint()
@@ -157,21 +205,19 @@ class Run:
             results.write_json(self.out / "config.json", self.config.to_dict())
         self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
         self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
-        self.stepper.t = getattr(self.case, "t_start", 0.0)
-        self.stepper.extra_measure = getattr(self.case, "measure_extra", None)
+        self.stepper.t = self.case.t_start
+        self.stepper.extra_measure = self.case.measure_extra
         if state is not None:
             st = self.stepper
             s = state["stepper"]
             st.t, st.step, st.dt_next, st.R = s["t"], s["step"], s["dt_next"], s["R"]
-            st.dt_prev, st.phase_steps = s["dt_prev"], s["phase_steps"]
-            # (a checkpoint from before the quadratic predictor of d: see set_field_arrays)
-            st.dt_prev2 = s.get("dt_prev2", st.dt_prev)
+            st.dt_prev, st.dt_prev2, st.phase_steps = s["dt_prev"], s["dt_prev2"], \
+                s["phase_steps"]
             for k, v in s["ledger"].items():
                 setattr(st.ledger, k, v)
             st.history = list(s["history"])
             self.case.problem.set_state(state["problem"])
-            if state.get("case") is not None:
-                self.case.set_state(state["case"])
+            self.case.set_state(state["case"])
             self.case.problem.model.set_field_arrays(state["fields"])
             self.phase_index = state["phase_index"]
             self.phase_started = state["phase_started"]
@@ -181,6 +227,8 @@ class Run:
             self.history_file = results.HistoryWriter(self.out / "history.csv")
             if state is not None:
                 self.history_file.truncate_to(self.stepper.step)
+            self.fields = FieldOutput(self.case, self.out, self.config.output)
+        self.progress = RunProgress(self.case, self.name, bar=self.show_bar)
 
     def _reopen_last_phase(self):
         """A finished run resumed with a later limit: if its last phase ended at its old
@@ -214,13 +262,18 @@ class Run:
             summary = self._summary("failed", reason=str(err))
             self.checkpoint()
             self._write_summary(summary)
+            LOG.error(f"{self.name + ': ' if self.name else ''}run failed: {err}")
             raise
         finally:
             if self.history_file is not None:
                 self.history_file.close()
+            self.progress.close()
         summary = self._summary("ok")
         self.checkpoint()
         if self.out is not None:
+            h = self.stepper.history
+            self.fields.at_end(h[-1] if h else None, self.case.problem._u_prev,
+                               h[-1]["dt"] if h else 0.0)
             self.case.write_outputs(self.stepper, self.out)
         self._write_summary(summary)
         return summary
@@ -228,19 +281,25 @@ class Run:
     def _summary(self, status: str, reason: str = "") -> dict:
         st = self.stepper
         h = st.history
+        model = self.case.problem.model
         out = {"status": status, "reason": reason, "kind": self.config.kind,
                "steps": st.step, "t_end": st.t,
                "wall_time_s": self.wall_before + time.perf_counter() - self.wall0,
-               "dofs": self.case.problem.model.dofs(),
+               "dofs": model.dofs(),
                "staggered_per_step": float(np.mean([r["staggered"] for r in h])) if h else 0.0,
                "newton_per_step": float(np.mean([r["newton"] for r in h])) if h else 0.0,
-               "performance": performance(h)}
+               "compile": model.compile_used,
+               "performance": {**performance(h), "checkpoint_s": self.checkpoint_time}}
         try:
             out.update(self.case.summarize(st))
         except Exception as err:  # a failed run may not have what the summary needs
             if status == "ok":
                 raise
             out["summary_error"] = repr(err)
+        if self.config.physical is not None:
+            out["physical"] = summary_physical(out, self.case.SUMMARY_UNITS,
+                                               self.config.physical)
+        out["provenance"] = provenance(self.started)
         return out
 
     def _write_summary(self, summary: dict):
@@ -266,19 +325,28 @@ def performance(history) -> dict:
 
 
 def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200,
-        checkpoint_seconds=300.0, log=None, threads=None) -> "RunResult":
+        checkpoint_seconds=60.0, log=None, threads=None, progress=False,
+        name="") -> RunResult:
     """Run ``config`` (a run configuration from :mod:`ngvpf.params`) into ``out``.
 
     Returns a :class:`RunResult`; its summary is also written to ``out/summary.json``.  Raises
     :class:`~ngvpf.stepper.StepFailure` after writing a failed summary and a checkpoint.
-    ``threads``: NGSolve task-manager threads (default: all cores; 1 switches it off).
+    ``threads``: NGSolve task-manager threads (default: ``$NGVPF_THREADS`` or all cores; 1
+    switches it off).  ``progress``: a progress bar on a terminal; ``log``: a callable that
+    gets every history row.  Checkpoints are written every ``checkpoint_every`` steps and
+    every ``checkpoint_seconds`` of wall time.
     """
+    resumed = False
     if out is not None:
-        _prepare_dir(Path(out), config, overwrite, resume)
-    r = Run(config, out, checkpoint_every, checkpoint_seconds, log)
-    with task_manager(threads):
-        r.start(resume)
+        resumed = _prepare_dir(Path(out), config, overwrite, resume)
+    r = Run(config, out, checkpoint_every, checkpoint_seconds, log, progress, name)
+    with log_to_file(None if out is None else Path(out) / "run.log"), task_manager(threads):
+        LOG.info(f"{name + ': ' if name else ''}{'resuming' if resumed else 'starting'} a "
+                 f"{config.kind} run" + (f" in {out}" if out is not None else ""))
+        r.start(resumed)
         summary = r.execute()
+        LOG.info(f"{name + ': ' if name else ''}{summary['status']}: {summary['steps']} steps, "
+                 f"{summary['wall_time_s']:.1f} s")
     return RunResult(summary, r.stepper.history, r.case, r.stepper)
 
 
@@ -297,10 +365,8 @@ def task_manager(threads=None):
     Either way NGSolve's thread count is set to ``threads`` for the duration and restored
     after.  For one thread that matters: without a task manager, NGSolve's sparse Cholesky
     factorisation starts one of its own with the default count (all cores), and beside another
-    busy process (a sweep with one run per core) its threads wait for each other: the
-    factorisation of a 500-dof 1D matrix took 28 ms against 0.44 ms, and the quick bar run
-    (``bar_rupture --quick``, e0 tau_v = 0.1) 102 s against 12 s (``bench/threads.py``,
-    stop 31)."""
+    busy process (a sweep with one run per core) its threads wait for each other
+    (``bench/threads.py``; docs/performance.md)."""
     n = threads if threads is not None else int(os.environ.get("NGVPF_THREADS",
                                                                os.cpu_count() or 1))
 

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -287,21 +287,21 @@ class _SubmatrixSolve(ngs.BaseMatrix):
         super().__init__()
         self.lu, self.idx, self.n = lu, idx, n
 
-    def Mult(self, x, y):  # noqa: N802 (the BaseMatrix interface)
+    def Mult(self, x, y):
         ya = y.FV().NumPy()
         ya[:] = 0.0
         ya[self.idx] = self.lu.solve(x.FV().NumPy()[self.idx])
 
-    def Height(self):  # noqa: N802
+    def Height(self):
         return self.n
 
-    def Width(self):  # noqa: N802
+    def Width(self):
         return self.n
 
-    def CreateColVector(self):  # noqa: N802
+    def CreateColVector(self):
         return ngs.BaseVector(self.n)
 
-    def CreateRowVector(self):  # noqa: N802
+    def CreateRowVector(self):
         return ngs.BaseVector(self.n)
 
 
@@ -550,7 +550,7 @@ class ProjectedNewton:
             lo = fd & (d <= lower) & (rd > 0)
             up = fd & (d >= upper) & (rd < 0)
         r, sv = self.r, step
-        for inner in range(self.max_qp):
+        for _ in range(self.max_qp):
             mask = self.free.copy()
             mask[sl] &= ~(lo | up)
             sa = sv.FV().NumPy()
@@ -655,6 +655,7 @@ class ProjectedNewton:
             raise SolverError("non-finite energy", "at the coupled Newton start point")
         dec = math.inf
         r_at_x = False                # r already holds the gradient at x (end of an iteration)
+        lo = up = None                # the last quadratic model's active bounds
         for it in range(1, self.maxit + 1):
             t0 = time.perf_counter()
             form.AssembleLinearization(x)

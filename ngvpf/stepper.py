@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Optional
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from .ledger import Ledger
 from .params import Solver
@@ -68,12 +68,12 @@ class Phase:
     viscous: str
     t_end: float
     load: Callable[[float], float]
-    d_boundary: Optional[Callable[[float], float]] = None
-    dt_limit: Optional[Callable[[float], float]] = None
-    stop: Optional[Callable[[dict, "Stepper"], bool]] = None
-    dt_start: Optional[float] = None
+    d_boundary: Callable[[float], float] | None = None
+    dt_limit: Callable[[float], float] | None = None
+    stop: Callable[[dict, Stepper], bool] | None = None
+    dt_start: float | None = None
     damage: bool = True
-    dt_max: Optional[float] = None
+    dt_max: float | None = None
     check_balance: bool = True
 
 
@@ -87,9 +87,9 @@ class Stepper:
         self.on_step = on_step
         self.t = 0.0
         self.step = 0
-        self.dt_next = solver.dt0
-        self.dt_prev = solver.dt0
-        self.dt_prev2 = solver.dt0    # the step before (quadratic predictor of d)
+        self.dt_next = solver.steps.dt0
+        self.dt_prev = solver.steps.dt0
+        self.dt_prev2 = solver.steps.dt0    # the step before (quadratic predictor of d)
         self.phase_steps = 0          # accepted steps in the current phase (predictor)
         self.ledger = Ledger()
         self.R = 0.0
@@ -108,12 +108,13 @@ class Stepper:
         m, p = self.model, self.problem
         p.restore()
         ubar_old = p.ubar_n
-        theta = dt / self.dt_prev if (self.solver.predictor and self.phase_steps > 0) else 0.0
+        scheme = self.solver.scheme
+        theta = dt / self.dt_prev if (scheme.predictor and self.phase_steps > 0) else 0.0
         # the quadratic extrapolation of d needs three states of the phase
         rho = (self.dt_prev2 / self.dt_prev
-               if self.solver.predictor_d_order == 2 and self.phase_steps > 1 else None)
+               if scheme.predictor_d_order == 2 and self.phase_steps > 1 else None)
         theta_used = p.set_load(phase.load(self.t + dt), theta,
-                                d_max=self.solver.predictor_d_max, rho=rho)
+                                d_max=scheme.predictor_d_max, rho=rho)
         # the predictor shortened to keep the start admissible (LoadedProblem.set_load)
         self._predictor_shortened = theta_used < theta
         if phase.d_boundary is not None:
@@ -121,9 +122,10 @@ class Stepper:
         info = m.staggered_step(dt, damage=phase.damage,
                                 dt_prev=self.dt_prev if self.phase_steps > 0 else None,
                                 negative_curvature=snap)
-        if info.dd_step > self.solver.dd_max:
+        if info.dd_step > self.solver.steps.dd_max:
             raise SolverError("damage change too large",
-                              f"max|d - d_n| = {info.dd_step:.3f} > dd_max = {self.solver.dd_max}")
+                              f"max|d - d_n| = {info.dd_step:.3f} > dd_max = "
+                              f"{self.solver.steps.dd_max}")
         e = m.ledger_densities(dt)
         R = p.reaction()
         for k, v in {**e, "R": R}.items():
@@ -145,16 +147,16 @@ class Stepper:
         d_snap = max(de, 0.0) if snapped else 0.0
         de -= d_snap
         scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])
-        if phase.check_balance and abs(de) > self.solver.balance_tol * scale and \
+        if phase.check_balance and abs(de) > self.solver.steps.balance_tol * scale and \
                 abs(de) > 1e-9 * max(abs(self.ledger.W_ext), abs(self.ledger.E), 1.0):
             raise SolverError("energy error of the step too large",
-                              f"|residual| = {abs(de):.3e} > {self.solver.balance_tol} x "
+                              f"|residual| = {abs(de):.3e} > {self.solver.steps.balance_tol} x "
                               f"{scale:.3e}")
         return info, e, R, dW, d_snap
 
     def _step_size(self, phase: Phase) -> tuple[float, bool]:
         """Step size for the next attempt, and whether it was shortened to land on t_end."""
-        dt = min(self.dt_next, self.solver.dt_max if phase.dt_max is None else phase.dt_max)
+        dt = min(self.dt_next, self.solver.steps.dt_max if phase.dt_max is None else phase.dt_max)
         if phase.dt_limit is not None:
             dt = min(dt, phase.dt_limit(self.t))
         rest = phase.t_end - self.t
@@ -162,11 +164,11 @@ class Stepper:
         if dt >= rest * (1 - 1e-12) or rest - dt < 0.2 * dt:
             landing = True
             dt = rest if dt >= rest * (1 - 1e-12) else 0.5 * rest   # no sliver step at t_end
-        return max(dt, min(self.solver.dt_min, rest)), landing
+        return max(dt, min(self.solver.steps.dt_min, rest)), landing
 
     def advance(self, phase: Phase) -> dict:
         """Take one accepted step of ``phase``; returns its history row."""
-        s = self.solver
+        s = self.solver.steps
         m = self.model
         dt, landing = self._step_size(phase)
         cuts = 0

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 from ngsolve.comp import IntegrationRuleSpace
 
 from . import energies
 from .kinematics import Sym3
 from .solvers import SolverError
-
 
 #: Lawson (1966), "An order five Runge-Kutta process with extended region of stability":
 #: the rows of the (strictly lower) Butcher matrix and the weights; nodes = row sums

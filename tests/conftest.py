@@ -7,8 +7,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # quick bar study's first case 102 s against 12 s).  Tests that ask for threads still get them.
 os.environ.setdefault("NGVPF_THREADS", "1")
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 from netgen.occ import OCCGeometry, Rectangle, X, Y
 

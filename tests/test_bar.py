@@ -4,15 +4,10 @@ Gold values come from the runs recorded in the comments; the converged reference
 study's default (L = 40, h = 0.04, dlog = 4e-3) at e0 tau_v = 1:
 onset (4.150925, 7.430228), peak (4.250657, 7.461219).
 """
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-
-from bar_rupture import rupture_config  # noqa: E402
-from ngvpf.runner import run  # noqa: E402
+from ngvpf.runner import run
+from ngvpf.studies.bar import bar_rupture
 
 CONVERGED = {"onset_stretch": 4.150925, "onset_stress": 7.430228,
              "peak_stretch": 4.250657, "peak_stress": 7.461219}
@@ -21,11 +16,11 @@ CONVERGED = {"onset_stretch": 4.150925, "onset_stress": 7.430228,
 @pytest.mark.slow
 def test_quick_rupture_regression():
     """Full rupture at the quick settings (L = 20, h = 0.08, dlog = 4e-3), e0 tau_v = 1."""
-    s = run(rupture_config(1.0, quick=True), None).summary
+    s = run(bar_rupture(1.0, quick=True), None).summary
     assert s["status"] == "ok" and s["ruptured"]
     # energy balance (issue requirement): better than 1 % of the external work
     assert s["energy_balance_error"] < 0.01
-    # regression against this run's own gold values (2026-12-14); 1e-6 relative leaves room
+    # regression against this run's own gold values; 1e-6 relative leaves room
     # for round-off differences of the sparse solvers between machines, nothing more
     gold = {"onset_stretch": 4.151491148545, "onset_stress": 7.430055879215,
             "peak_stretch": 4.250656690144, "peak_stress": 7.460824835660}
@@ -48,11 +43,11 @@ def test_onset_converged(change):
     """Onset stretch and stress change by less than 1e-3 relative when L is doubled, the mesh
     halved or the step halved (from L = 20, h = 0.08, dlog = 4e-3, stopped at onset)."""
     base = {"loading": {"stop": "onset", "dlog_max": 4e-3}}
-    ref = run(rupture_config(1.0, quick=True, **base), None).summary
+    ref = run(bar_rupture(1.0, quick=True, **base), None).summary
     ch = {"length": {"geometry": {"length": 40.0}},
           "mesh": {"geometry": {"h_fine": 0.04, "h_coarse": 0.5}},
           "dt": {"loading": {"dlog_max": 2e-3}}}[change]
-    cfg = rupture_config(1.0, quick=True, loading={**base["loading"], **ch.get("loading", {})},
+    cfg = bar_rupture(1.0, quick=True, loading={**base["loading"], **ch.get("loading", {})},
                          geometry=ch.get("geometry", {}))
     s = run(cfg, None).summary
     for k in ("onset_stretch", "onset_stress"):

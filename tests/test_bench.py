@@ -157,7 +157,7 @@ def test_scaling_structured_bands_keep_the_default_cell_shape():
     sc = _bench_module("scaling")
     assert sc.default_aspect() == pytest.approx(0.154 / 0.25)
     c = sc.step_config(0.25, 0.1, band_mesh="structured")
-    assert c.geometry == sc.cutting_config(tau=0.1).geometry
+    assert c.geometry == sc.cutting(tau=0.1).geometry
     assert c.loading.a_stop == sc.STEP_WINDOW[1]
     f = sc.step_config(0.125, 0.1, band_mesh="structured").geometry
     assert (f.band_mesh, f.band_h, f.band_h_across) == ("structured", 0.125,

@@ -1,24 +1,19 @@
 """The coupled projected Newton solver (ngvpf.solvers.ProjectedNewton) on a step of crack growth:
 its chord steps save assemblies without changing the solution."""
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "studies"))
+from ngvpf.studies import cutting
 
 
 def _prestretched(tol, local_radius):
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the
     crack segment), the viscous flow on and a step of dt = 0.05 prepared; the coupled stopping
     tolerance ``tol``.  Returns the problem, its model and the load."""
-    from cutting import cutting_config
     from ngvpf.problems.membrane import MembraneProblem
 
-    cfg = cutting_config(tau=0.0, quick=True)
-    cfg = cfg.replace(solver=cfg.solver.replace(newton_tol=tol, local_radius=local_radius))
+    cfg = cutting(tau=0.0, quick=True, solver={"tolerances": {"newton_tol": tol},
+                                               "scheme": {"local_radius": local_radius}})
     p = MembraneProblem(cfg.material, cfg.geometry, cfg.discretisation, cfg.solver)
     ubar = cfg.geometry.half_width * (2.2 - 1.0)
     p.set_load(ubar)
@@ -91,9 +86,9 @@ def test_stopping_test_bounds_the_error_in_the_energy_norm():
     x* to round-off on this coarse specimen, where Newton converges quadratically): the
     difference in the energy norm of the Hessian at x* is within the bound (measured 0.89 of
     it; the factor 2 covers the higher-order terms of the decrement as an error estimate), and
-    the looser test saves an iteration.  Fails if the stopping test measured something else (e.g. the
-    decrement of the step taken, not at the point returned) or the tolerance were not passed
-    on."""
+    the looser test saves an iteration.  Fails if the stopping test measured something else
+    (e.g. the decrement of the step taken, not at the point returned) or the tolerance were
+    not passed on."""
     m1, c1, i1 = _one_step(0, steps=4, tol=1e-8)
     m0, c0, i0 = _one_step(0, steps=4, tol=1e-16)
     assert c1.tol == 1e-8 and c0.tol == 1e-16
@@ -373,6 +368,7 @@ def _double_well_solver(negative_curvature):
     (d starts at its minimiser: a d-part of the step would add a positive decrement that could
     hide the negative one of u.)"""
     import ngsolve as ngs
+
     from ngvpf.solvers import ProjectedNewton
 
     mesh = ngs.Mesh(ngs.unit_square.GenerateMesh(maxh=0.5))

@@ -1,13 +1,12 @@
 """The membrane: pure-shear pre-stretch, tip measurement, and a reduced cutting run."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ngvpf import measure
-from ngvpf.params import (CuttingLoading, CuttingRun, Material, MembraneGeometry,
-                          ParameterError, Solver)
+from ngvpf.params import CuttingLoading, CuttingRun, Material, MembraneGeometry, ParameterError
+from ngvpf.studies import cutting
 
 
 def test_tip_position_interpolates_the_level():
@@ -124,27 +123,27 @@ def test_release_drift_sees_a_wake_still_recovering():
 
 
 def test_cutting_input_checks():
-    with pytest.raises(ParameterError, match=r"CuttingLoading.lambda_pre = 0.9 is out of range"):
+    with pytest.raises(ParameterError, match=r"loading.lambda_pre = 0.9 is out of range"):
         CuttingLoading(lambda_pre=0.9)
     with pytest.raises(ParameterError, match=r"stores psi_pre = .* >= 3 chi/4"):
         CuttingRun(material=Material(chi=2.0), loading=CuttingLoading(lambda_pre=3.0))
     with pytest.raises(ParameterError,
-                       match=r"MembraneGeometry.crack_length = 120.0 is out of range"):
+                       match=r"geometry.crack_length = 120.0 is out of range"):
         MembraneGeometry(crack_length=120.0)
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_h = 0.6 is out of range"):
+    with pytest.raises(ParameterError, match=r"geometry.band_h = 0.6 is out of range"):
         MembraneGeometry(band_h=0.6)
     with pytest.warns(UserWarning, match=r"band_h = 0.4 is coarser than l_f/4"):
         MembraneGeometry(band_h=0.4)
     # the refined band must hold the half damage band (the AT1 profile reaches 1/2 l_f)
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_width = 0.3 is out of range"):
+    with pytest.raises(ParameterError, match=r"geometry.band_width = 0.3 is out of range"):
         MembraneGeometry(band_width=0.3)
-    with pytest.raises(ParameterError, match=r"MembraneGeometry.band_mesh = 'grid' is not one of"):
+    with pytest.raises(ParameterError, match=r"geometry.band_mesh = 'grid' is not one of"):
         MembraneGeometry(band_mesh="grid")
     with pytest.raises(ParameterError,
-                       match=r"band_h_across = 0.1 needs band_mesh = 'structured'"):
+                       match=r"band_h_across = 0.1 needs geometry.band_mesh = 'structured'"):
         MembraneGeometry(band_h_across=0.1)
     with pytest.raises(ParameterError,
-                       match=r"MembraneGeometry.band_h_across = 0.6 is out of range"):
+                       match=r"geometry.band_h_across = 0.6 is out of range"):
         MembraneGeometry(band_mesh="structured", band_h_across=0.6)
     with pytest.warns(UserWarning, match=r"band_h_across = 0.4 is coarser than l_f/4"):
         MembraneGeometry(band_mesh="structured", band_h_across=0.4)
@@ -160,6 +159,7 @@ def test_structured_band_mesh(band_h, diagonal, across, tmp_path, monkeypatch):
     the grid with positive area, the band and netgen's part join conformingly (Euler
     characteristic 1, P1 reproduces a linear field), and the boundaries have their lengths."""
     import ngsolve as ngs
+
     from ngvpf.geometry import membrane_mesh, structured_band_nodes
     monkeypatch.setenv("NGVPF_MESH_CACHE", str(tmp_path))
     g = MembraneGeometry(half_width=20.0, height=30.0, crack_length=5.0, band_width=1.5,
@@ -225,32 +225,17 @@ def crack_time(history, level):
 
 @pytest.mark.slow
 def test_quick_cutting_regression():
-    """Reduced cutting run (half width 20, height 30, a0 = 5, band h = 0.25, elastic, chi = 15,
-    lambda_pre = 2, crack stopped at a = 20) at the default step control (BDF2, dd 0.1).
-
-    Gold values from this configuration (2026-12-14; re-measured 2026-12-18 with the coupled
-    Newton's tolerance 1e-10 instead of 1e-14, which moved them by 9e-6 and 7e-6 relative,
-    1/300 of the default step's error, at 1.03 instead of 1.51 iterations per step; and again
-    with the chord steps entered at a contraction of 1e-2 instead of 1e-3, which moved them by
-    -1.2e-6 and -1.0e-6, 1/2000 of the step's error, at 1.01 iterations per step; and at stop
-    25 with the tolerance 1e-8 and full steps taken without the energy comparison below a
-    decrement of 1e-6 |E|, which moved them by -2.2e-4 and -1.8e-4, 1/12 of the step's error,
-    at 1.005 iterations per step; and at stop 26 with the quadratic predictor of d and the
-    last correction at convergence, which moved them back by +2.2e-4 and +1.8e-4, to 6e-6
-    relative of the same run at tolerance 1e-12, 14.350931 and 17.133932; and at stop 29 with
-    the local solve at the damage front before each coupled solve, which moved them by -6.0e-6
-    and -5.9e-6, to 2e-7 and 1.2e-7 of that run, at 1.00 global and 1.00 local iterations per
-    step).  The dt -> 0 limit
-    of the time to reach a = 19 is 17.177 (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163,
-    17.173, 17.176; backward Euler extrapolates to 17.178); the default is 0.25 % early.
+    """Reduced cutting run (half width 20, height 30, a0 = 5, netgen's band h = 0.25,
+    elastic, chi = 15, lambda_pre = 2, crack stopped at a = 20) at the default step control
+    (BDF2, dd 0.1, coupled Newton to 1e-8 |E|, quadratic predictor of d, the local solve at
+    the damage front).  The gold values are this configuration's; they lie 2e-7 from the same
+    run at the tolerance 1e-12.  The dt -> 0 limit of the time to reach a = 19 is 17.177
+    (BDF2 sequence dd = 0.05, 0.025, 0.0125: 17.163, 17.173, 17.176; backward Euler
+    extrapolates to 17.178); the default is 0.25 % early.
     """
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
     from ngvpf.runner import run
 
-    res = run(cutting_config(beta=5.0, tau=0.0, quick=True), None)
+    res = run(cutting(beta=5.0, tau=0.0, quick=True), None)
     s, h = res.summary, res.history
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
@@ -273,163 +258,12 @@ def test_quick_cutting_regression():
     assert s["energy_balance_error"] < 0.01
 
 
-def test_summary_names_non_converged_numerics(monkeypatch):
-    """A cutting summary says whether its step control is the converged one and, where the
-    elastic-case sequences measured it, how far its speed is from the converged one, and how
-    far its band is from the mesh limit."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
-    from ngvpf.problems.membrane import band_reference, cutting_numerics
-    assert cutting_numerics(cutting_config())["step_converged"]
-    assert cutting_numerics(cutting_config(band_h=0.125))["step_converged"]
-    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4, band_mesh="free"))
-    assert not n["step_converged"] and n["differs_in"] == ["dd_target = 0.2 > 0.1"]
-    assert n["speed_offset_measured"] == pytest.approx(0.010, abs=1e-3)
-    # measured on netgen's band only: not claimed for the default rectangles
-    n = cutting_numerics(cutting_config(dd_target=0.2, dd_max=0.4))
-    assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
-    n = cutting_numerics(cutting_config(dt=0.04, time_scheme="euler", band_h=0.1))
-    assert not n["step_converged"] and len(n["differs_in"]) == 2
-    assert n["speed_offset_measured"] is None and "has not been measured" in n["note"]
-    # the viscous case: netgen's band h 0.25 (the default until stop 23) is 7.2 % below the
-    # finest band measured there, netgen's finer bands 4.2-4.4 %; of the coarser bands only
-    # the structured h 0.177 and 0.125 come within 2 %
-    assert "viscous_band" not in cutting_numerics(cutting_config(tau=0.0))
-    v = cutting_numerics(cutting_config(tau=0.1, band_mesh="free"))["viscous_band"]
-    assert not v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(
-        2.3116 / 2.4909 - 1.0, rel=1e-12)
-    assert v["reference"] == band_reference(0.1)["speed"] == 2.4909
-    assert "structured h 0.177" in v["note"]
-    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177, band_mesh="free"))["viscous_band"]
-    assert not v["within_2_percent"]
-    v = cutting_numerics(cutting_config(tau=0.1, band_h=0.177,
-                                        band_mesh="structured"))["viscous_band"]
-    assert v["within_2_percent"] and v["offset_from_reference"] == pytest.approx(-0.014, abs=1e-3)
-    v = cutting_numerics(cutting_config(tau=0.3, band_h=0.2))["viscous_band"]
-    assert v["within_2_percent"] is None and "has not been measured" in v["note"]
-    # no band is mesh-converged; the offset of the measured ones from the finest one
-    b = cutting_numerics(cutting_config(band_mesh="free"))["band"]
-    assert not b["mesh_converged"] and b["band_mesh"] == "free" and b["band_diagonal"] is None
-    ref = band_reference(0.0)
-    assert b["reference"] == ref["speed"] and ref["band_h"] == 0.088
-    alt = [v for _, v in ref["sequence"]]
-    assert len(alt) == 4 and alt == sorted(alt)      # it rises at every refinement
-    assert b["offset_from_reference"] == pytest.approx(4.3259 / ref["speed"] - 1.0, rel=1e-12)
-    assert f"{100 * (4.3259 / ref['speed'] - 1.0):+.1f} %" in b["note"]
-    # squares and rectangles: the plane through the runs with cells up to 0.18 and aspect
-    # ratios up to 2; left out: the h 0.25 squares, the 0.25 x 0.0625 and 0.177 x 0.0625
-    # rectangles (along x across), which lie above the plane
-    fit = ref["cell_fit"]
-    assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
-                                            [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088],
-                                            [0.088, 0.0625], [0.177, 0.1]]
-    # (and the default's cells 0.25 x 0.154 and 0.25 x 0.15, which lie on it to 1 %: -0.051
-    # and -0.016; only the longest cells, aspect 2.8 and 4, leave it)
-    assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625],
-                                               [0.25, 0.15], [0.25, 0.154]]
-    assert all(r[-1] > 0.3 for r in fit["outside"][1:3])
-    assert all(abs(r[-1]) < 0.06 for r in fit["outside"][3:])
-    assert fit["A"] < 0.0 < fit["B"]      # finer across: faster; finer along: slower
-    assert fit["limit"] == pytest.approx(5.5063, abs=1e-4)
-    # the plane holds to about 1.6 % of the speed (largest residual 0.086), and leaving out any
-    # one run moves the limit by at most 2.0 %
-    assert fit["max_residual"] < 0.09
-    assert max(abs(v / fit["limit"] - 1.0) for v in fit["loo_limits"]) < 0.03
-    assert b["estimated_limit"] == fit["limit"] and f"limit at {fit['limit']:.2f}" in b["note"]
-    assert b["offset_from_estimated_limit"] == pytest.approx(4.3259 / fit["limit"] - 1.0,
-                                                             rel=1e-12)
-    # the tables are P1: a P2 run on netgen's band is not given P1's offset, but its own
-    # (stop 22, a in [31, 45]; from the estimated limits: elastic -7.8 % at band h 0.25 and
-    # -7.6 % at 0.177, viscous -4.9 % and -4.4 %)
-    for tau, h, v2, off2 in ((0.0, 0.25, 5.0762, -0.078), (0.1, 0.25, 2.4309, -0.049),
-                             (0.0, 0.177, 5.0868, -0.076), (0.1, 0.177, 2.4416, -0.044)):
-        n2 = cutting_numerics(cutting_config(tau=tau, order=2, band_h=h, band_mesh="free"))
-        b2 = n2["viscous_band" if tau else "band"]
-        assert b2["speed_measured"] is None and b2["speed_measured_cell_window"] == v2
-        assert b2["offset_from_estimated_limit"] == pytest.approx(off2, abs=1e-3)
-        assert "with P2 displacements gives" in b2["note"]
-    b3 = cutting_numerics(cutting_config(order=3))["band"]
-    assert b3["speed_measured"] is None and b3["speed_measured_cell_window"] is None
-    assert "with P3 displacements has not been measured" in b3["note"]
-    # the viscous case (stops 17 and 18): squares 0.177, 0.125, 0.088 and rectangles
-    # 0.125 x 0.0625 and 0.0625 x 0.125 over [31, 45]; the same signs as in the elastic case,
-    # about a tenth of the size
-    vf = band_reference(0.1)["cell_fit"]
-    assert [r[:2] for r in vf["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
-                                           [0.125, 0.0625], [0.0625, 0.125]]
-    assert vf["A"] < 0.0 < vf["B"] and vf["limit"] == pytest.approx(2.5550, abs=1e-4)
-    # five runs for three coefficients: residuals up to 0.0086 (0.35 %; 0.0043 with the four
-    # runs of stop 17, so the bound moved from 0.005 to 0.01 with the second rectangle, which
-    # came 0.020 above the four-run plane's prediction); leaving out any one run moves the
-    # limit by at most 0.64 %
-    assert vf["max_residual"] < 0.01 and None not in vf["loo_limits"]
-    assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"]) < 0.01
-    vb = cutting_numerics(cutting_config(tau=0.1, band_mesh="free"))["viscous_band"]
-    assert vb["estimated_limit"] == vf["limit"]
-    assert vb["offset_from_estimated_limit"] == pytest.approx(2.3116 / vf["limit"] - 1.0,
-                                                              rel=1e-12)
-    # the default band (stop 23): rectangles 0.25 along x 0.154 across (13 columns), where
-    # the two errors of the cell nearly cancel; measured over [31, 45] only, and outside the
-    # fit's range (cells longer than 0.18), so the estimates are not fitted through it:
-    # elastic -1.2 %, viscous +0.6 % from them
-    d = cutting_numerics(cutting_config(tau=0.1))
-    for key, v1, lim, off1 in (("band", 5.4378, fit["limit"], -0.012),
-                               ("viscous_band", 2.5699, vf["limit"], +0.006)):
-        b1 = d[key]
-        assert b1["band_mesh"] == "structured" if key == "band" else True
-        assert b1["speed_measured"] is None and b1["speed_measured_cell_window"] == v1
-        assert b1["offset_from_estimated_limit"] == pytest.approx(v1 / lim - 1.0, rel=1e-12)
-        assert b1["offset_from_estimated_limit"] == pytest.approx(off1, abs=1e-3)
-        assert "h 0.25 (0.154 across) gives" in b1["note"]
-    assert [0.25, 0.154] in [r[:2] for r in fit["outside"]]
-    b = cutting_numerics(cutting_config(band_mesh="structured", band_diagonal="falling"))["band"]
-    assert b["speed_measured"] == 0.0 and "does not run through" in b["note"]
-    b = cutting_numerics(cutting_config(band_h=0.2, band_mesh="structured"))["band"]
-    assert b["offset_from_reference"] is None and "has not been measured" in b["note"]
-    assert b["reference_is_lower_estimate"]
-    # rectangles are not the squares of the same band_h: not looked up as measured
-    b = cutting_numerics(cutting_config(band_mesh="structured", band_h_across=0.125))["band"]
-    assert b["speed_measured"] is None and b["band_h_across"] == 0.125
-    assert "h 0.25 (0.125 across) has not been measured" in b["note"]
-    # rectangles measured over the fit's window only are quoted with that window and set
-    # against the estimated limit (not against the [31, 65] reference)
-    b = cutting_numerics(cutting_config(band_mesh="structured", band_h=0.125,
-                                        band_h_across=0.088))["band"]
-    assert b["speed_measured"] is None and b["speed_measured_cell_window"] == 5.4089
-    assert "(0.088 across) gives 5.409 over a in [31, 45]" in b["note"]
-    assert b["offset_from_estimated_limit"] == pytest.approx(5.4089 / fit["limit"] - 1.0,
-                                                             rel=1e-12)
-    assert b["offset_from_reference"] is None and b["within_2_percent"] is None
-    # the elastic steps grow: 0.356, 0.101, 0.136, so the finest three give no limit; the
-    # viscous finest three (2.4553, 2.4774, 2.4909) extrapolate to 2.512 at observed order 1.4
-    # (the three coarser ones gave 2.482 at order 5.2, which h 0.088 overshot)
-    ext = ref["extrapolation"]
-    assert ext["limit"] is None and "does not converge" in ext["why"]
-    ext = band_reference(0.1)["extrapolation"]
-    assert ext["limit"] == pytest.approx(2.5121, abs=1e-4)
-    assert ext["order"] == pytest.approx(1.42, abs=0.01)
-    with pytest.raises(ValueError, match="not a measured case"):
-        band_reference(1.0)
-    # squares and a near-square rectangle (aspect 1.1) give no plane: no estimate, rather
-    # than an error or one read off their few per cent of aspect difference
-    from ngvpf.problems import membrane
-    cells = {k: v for k, v in membrane.CELL_SPEEDS[0.1].items() if k[1] is None}
-    monkeypatch.setitem(membrane.CELL_SPEEDS, 0.1, {**cells, (0.125, 0.115): 2.49})
-    assert membrane.cell_limit(0.1) is None and band_reference(0.1)["cell_fit"] is None
-    b = cutting_numerics(cutting_config(quick=True))["band"]      # another specimen
-    assert b["speed_measured"] is None and "not the paper's" in b["note"]
-
-
 @pytest.mark.slow
 def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
-    """A fixed-step run (``cutting_config(dt=...)``, the paper-like discretisation) keeps its
+    """A fixed-step run (``cutting(dt=...)``, the paper-like discretisation) keeps its
     step: a step that fails is cut, and the following ones grow back to dt.  (With no growth
     after a cut, one failure at the start of propagation kept a paper-like run at dt/32.)
     The first propagation attempt is made to fail on purpose."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
     from ngvpf.runner import run
     from ngvpf.solvers import SolverError
     from ngvpf.stepper import Stepper
@@ -443,7 +277,7 @@ def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
         return attempt(self, phase, dt, **kw)
 
     monkeypatch.setattr(Stepper, "_attempt", failing_once)
-    cfg = cutting_config(tau=0.0, quick=True, dt=0.04, time_scheme="euler")
+    cfg = cutting(tau=0.0, quick=True, dt=0.04, solver={"scheme": {"time": "euler"}})
     cfg = cfg.replace(loading=cfg.loading.replace(a_stop=5.3))
     rows = [r for r in run(cfg, None, threads=1).history if r["phase"] == "propagation"]
     assert failed == [pytest.approx(0.04)]
@@ -464,9 +298,6 @@ def test_a_step_may_snap_only_after_it_was_cut(monkeypatch, fallback):
     the allowed solve is reported as a coupled solve that left negative curvature, failed and
     was redone by the alternation; the row keeps the count (the work was done), but the step
     is not a snap: nothing is booked as ``D_snap``, the residual stays in the balance."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
     from ngvpf.model import PhaseFieldModel
     from ngvpf.runner import run
     from ngvpf.solvers import SolverError
@@ -485,9 +316,9 @@ def test_a_step_may_snap_only_after_it_was_cut(monkeypatch, fallback):
         return step(self, dt, damage, dt_prev, negative_curvature)
 
     monkeypatch.setattr(PhaseFieldModel, "staggered_step", indefinite_first)
-    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cutting(tau=0.0, quick=True)
     cfg = cfg.replace(loading=cfg.loading.replace(a_stop=5.2))
-    assert cfg.solver.snap_after_cuts == 2
+    assert cfg.solver.steps.snap_after_cuts == 2
     res = run(cfg, None, threads=1)
     hist = res.history
     k = next(i for i, r in enumerate(hist) if r["phase"] == "propagation")
@@ -518,11 +349,8 @@ def test_an_arrested_crack_ends_the_run():
     a fracture energy of about 13 per unit length in the half domain) the crack does not run:
     the run ends once the tip has moved less than ``arrest_length`` over ``arrest_time``,
     well before ``t_max``, with ``arrested`` and a zero steady speed in its summary."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
     from ngvpf.runner import run
-    cfg = cutting_config(lambda_pre=1.3, tau=0.0, quick=True)
+    cfg = cutting(lambda_pre=1.3, tau=0.0, quick=True)
     cfg = cfg.replace(loading=cfg.loading.replace(arrest_time=4.0))
     s = run(cfg, None, threads=1).summary
     assert s["status"] == "ok" and s["arrested"] and not s["reached_a_stop"]

@@ -1,8 +1,8 @@
 """The bound-constrained damage step (MODEL.md sections 3, 4 and 7)."""
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 from ngsolve.meshes import Make1DMesh
 
@@ -10,7 +10,7 @@ from ngvpf import energies
 from ngvpf.geometry import mesh_from_nodes
 from ngvpf.kinematics import BarKinematics
 from ngvpf.model import PhaseFieldModel
-from ngvpf.params import Discretisation, Material, Solver
+from ngvpf.params import Discretisation, Material, staggered_solver
 from ngvpf.solvers import SolverError, _csr, primal_dual_active_set
 
 
@@ -21,7 +21,8 @@ def homogeneous_model(psi, chi=15.0):
     l = brentq(lambda l: 0.5 * (l * l + 2 / l - 3) - psi, 1.0, 100.0, xtol=1e-15)
     mesh = Make1DMesh(8)
     m = PhaseFieldModel(mesh, BarKinematics, Material(beta=0.0, chi=chi, tau=1.0, residual=0.0),
-                        Discretisation(), Solver(), u_dirichlet={"dirichlet": "left|right"})
+                        Discretisation(), staggered_solver(),
+                        u_dirichlet={"dirichlet": "left|right"})
     m.u.Set((l - 1.0) * ngs.x)
     m.u_n.vec.data = m.u.vec
     m.set_viscous_mode("frozen")
@@ -43,7 +44,7 @@ def test_homogeneous_damage_is_implicit_euler_of_the_ode():
     A = 4 * psi / (3 * chi)
     m = homogeneous_model(psi, chi)
     d = 0.0
-    for k in range(10):
+    for _ in range(10):
         d = (d + dt * (A - 1)) / (1 + A * dt)
         dv = march(m, dt, dt)
         assert np.allclose(dv, d, rtol=0, atol=1e-12)
@@ -136,7 +137,7 @@ def test_active_set_respects_both_bounds_and_reports_failure():
 
 
 def test_homogeneous_damage_bdf2_is_second_order():
-    """With Solver.time_scheme = "bdf2" (first step backward Euler), the homogeneous damage
+    """With ``solver.scheme.time = "bdf2"`` (first step backward Euler), the homogeneous damage
     converges to d(t) = (1 - 1/A)(1 - exp(-A t)) at second order (fitted slope 2 within 0.1)."""
     chi, psi, t_end = 15.0, 20.0, 1.0
     A = 4 * psi / (3 * chi)
@@ -145,7 +146,7 @@ def test_homogeneous_damage_bdf2_is_second_order():
     errs = []
     for dt in dts:
         m = homogeneous_model(psi, chi)
-        m.solver = m.solver.replace(time_scheme="bdf2")
+        m.solver = m.solver.changed(scheme={"time": "bdf2"})
         m.mode = "evolve"
         for k in range(int(round(t_end / dt))):
             m.prepare_step(dt, None if k == 0 else dt)

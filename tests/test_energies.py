@@ -1,8 +1,8 @@
 """Energies and the stresses derived from them (MODEL.md sections 2 and 7)."""
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 from scipy.optimize import brentq
 

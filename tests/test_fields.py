@@ -1,17 +1,17 @@
 """Field output: fields that read Cv are projected with Cv's own quadrature rule."""
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 
 from ngvpf import energies, fields
 from ngvpf.kinematics import MembraneKinematics
 from ngvpf.model import PhaseFieldModel
-from ngvpf.params import Discretisation, Material, Solver
+from ngvpf.params import Discretisation, Material, staggered_solver
 
 
 def test_projection_of_a_quadrature_point_field(square_mesh):
     m = PhaseFieldModel(square_mesh, MembraneKinematics, Material(beta=5.0, chi=15.0, tau=1.0),
-                        Discretisation(order_u=2), Solver(), u_dirichlet={})
+                        Discretisation(order_u=2), staggered_solver(), u_dirichlet={})
     m.u.Set((0.3 * ngs.x * ngs.y, -0.2 * ngs.x))
     cvcf = ngs.CoefficientFunction((1 + 0.2 * ngs.x, 0.05 * ngs.y, 1 / (1 + 0.2 * ngs.x)))
     m.cv.gf.Interpolate(cvcf)

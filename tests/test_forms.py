@@ -1,9 +1,8 @@
 """The split energy form (ngvpf.forms): energy, gradient and Hessian of the sum equal those of
 a single Variation of the whole integrand, also after the quadratic part's parameter changed."""
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
-
 from netgen.geom2d import unit_square
 
 from ngvpf import energies
@@ -89,7 +88,7 @@ def test_hessian_affine_in_the_step_is_combined_not_assembled(square_mesh, expan
         def __getattr__(self, name):
             return getattr(self.form, name)
 
-        def AssembleLinearization(self, v):  # noqa: N802
+        def AssembleLinearization(self, v):
             calls.append(1)
             self.form.AssembleLinearization(v)
 
@@ -133,7 +132,7 @@ def test_expanded_quadratic_part_equals_the_single_variation(square_mesh):
         def __getattr__(self, name):
             return getattr(self.form, name)
 
-        def Apply(self, *args):  # noqa: N802
+        def Apply(self, *args):
             integrations["n"] += 1
             return self.form.Apply(*args)
 
@@ -169,11 +168,11 @@ def test_shifted_quadratic_part_needs_no_integration(square_mesh):
         def __getattr__(self, name):
             return getattr(self.form, name)
 
-        def Apply(self, *args):  # noqa: N802
+        def Apply(self, *args):
             integrations.append("Apply")
             return self.form.Apply(*args)
 
-        def Energy(self, *args):  # noqa: N802
+        def Energy(self, *args):
             integrations.append("Energy")
             return self.form.Energy(*args)
 

@@ -47,7 +47,7 @@ def test_changes_replace_fields_and_are_validated():
     assert geometry_spec("pure_shear", band_h=0.2, band_h_across=0.1).band_h_across == 0.1
     with pytest.raises(ParameterError, match=r"band_h = 0.9 is out of range.*\(0.0, 0.5\]"):
         geometry_spec("pure_shear", band_h=0.9)
-    with pytest.raises(ParameterError, match=r"unknown key.*\['thickness'\]"):
+    with pytest.raises(ParameterError, match=r"unknown key 'geometry.thickness'"):
         geometry_spec("bar", thickness=1.0)
 
 
@@ -74,7 +74,7 @@ def test_a_spec_file_of_ones_own(tmp_path, monkeypatch):
     ('kind = "bar"\nlength = 10.0\n', r"unknown key\(s\) \['length'\]"),
     ('kind = "bar"\ngeometry = 3\n', r"\[geometry\] must be a table"),
     ('kind = "bar"\n[geometry]\nlength = 10.0\nh_fine = \n', r"not valid TOML"),
-    ('kind = "bar"\n[geometry]\nlength = 2.0\n', r"BarGeometry.length = 2.0 is out of range"),
+    ('kind = "bar"\n[geometry]\nlength = 2.0\n', r"geometry.length = 2.0 is out of range"),
 ])
 def test_a_bad_spec_file_is_refused_with_its_path(tmp_path, text, message):
     f = tmp_path / "bad.toml"
@@ -98,21 +98,20 @@ def test_the_reduced_specimen_meshes_with_its_named_boundaries(tmp_path, monkeyp
 
 
 def test_the_cutting_study_takes_its_specimen_from_a_spec(tmp_path):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
-    from cutting import cutting_config
-    assert cutting_config().geometry == geometry_spec("pure_shear")
-    assert cutting_config(quick=True).geometry == geometry_spec("pure_shear_reduced")
+    from ngvpf.studies import cutting
+    assert cutting().geometry == geometry_spec("pure_shear")
+    assert cutting(quick=True).geometry == geometry_spec("pure_shear_reduced")
     # the band options replace the specimen's; the others are the spec file's
     f = tmp_path / "short.toml"
     f.write_text('kind = "membrane"\n[geometry]\nheight = 60.0\nband_h = 0.177\n'
                  'band_mesh = "structured"\n')
-    g = cutting_config(specimen=f).geometry
+    g = cutting(specimen=f).geometry
     assert (g.height, g.band_h, g.band_mesh) == (60.0, 0.177, "structured")
-    g = cutting_config(specimen=f, band_h=0.125).geometry
+    g = cutting(specimen=f, band_h=0.125).geometry
     assert (g.height, g.band_h, g.band_mesh) == (60.0, 0.125, "structured")
     # a bar is no specimen for a cutting run
     with pytest.raises(ParameterError, match="geometry"):
-        cutting_config(specimen="bar")
+        cutting(specimen="bar")
 
 
 @pytest.mark.slow

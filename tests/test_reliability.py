@@ -1,5 +1,4 @@
-"""Failures, checkpoints, resume and reproducibility of runs (issue: reliability)."""
-import json
+"""Failures, checkpoints, resume and reproducibility of runs."""
 import math
 import os
 import signal
@@ -11,19 +10,20 @@ from pathlib import Path
 import pytest
 
 from ngvpf import results
-from ngvpf.params import BarGeometry, BarLoading, BarRun, Material, Solver
+from ngvpf.params import BarGeometry, BarLoading, BarRun, Material, staggered_solver
 from ngvpf.runner import MACHINE_KEYS, OutputDirError, run
 from ngvpf.stepper import StepFailure
+from ngvpf.studies import cutting
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_BAR = BarGeometry(length=10.0, h_fine=0.1, fine_half_width=2.0, h_coarse=1.0)
 
 
-def relax_cfg(**solver):
+def relax_cfg(**steps):
     return BarRun(material=Material(beta=1.0, chi=math.inf, tau=1.0), geometry=SMALL_BAR,
                   loading=BarLoading(kind="relaxation", stretch=2.0, ramp_time=1e-2,
                                      hold_time=0.3, hold_dt=0.01, dlog_max=0.02),
-                  solver=Solver(**solver))
+                  solver=staggered_solver(steps=steps))
 
 
 def numeric_columns(rows):
@@ -59,8 +59,9 @@ def test_solver_failure_ends_with_failed_summary_and_checkpoint(tmp_path):
     cfg = BarRun(material=Material(beta=1.0, chi=math.inf, tau=1.0), geometry=geom,
                  loading=BarLoading(kind="relaxation", stretch=30.0, ramp_time=1e-3,
                                     hold_time=1.0, dlog_max=0.1),
-                 solver=Solver(newton_maxit=2, max_cuts=1, dt0=1e-7, dt_min=1e-12,
-                               dt_grow=4.0))
+                 solver=staggered_solver(tolerances={"newton_maxit": 2},
+                                         steps={"max_cuts": 1, "dt0": 1e-7, "dt_min": 1e-12,
+                                                "dt_grow": 4.0}))
     with pytest.raises(StepFailure, match="failed after 1 cut"):
         run(cfg, tmp_path)
     s = results.read_json(tmp_path / "summary.json")
@@ -184,16 +185,14 @@ def test_a_run_ended_by_t_max_resumes_with_a_later_one(tmp_path):
     """A cutting run that ended at its time limit, resumed with a later ``t_max``, continues
     from its last step (same history up to there, then further in time); a resume that changes
     anything else is refused and leaves ``config.json`` as it was."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting import cutting_config
-    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cutting(tau=0.0, quick=True)
     short = cfg.replace(loading=cfg.loading.replace(t_max=0.3))
     out = tmp_path / "run"
     first = run(short, out, threads=1).summary
     assert first["status"] == "ok" and not first["reached_a_stop"]
     assert first["t_end"] == pytest.approx(0.3)
     h1 = results.read_csv(out / "history.csv")
-    other = short.replace(solver=short.solver.replace(dd_target=0.05))
+    other = short.replace(solver=short.solver.changed(steps={"dd_target": 0.05}))
     with pytest.raises(OutputDirError, match="different"):
         run(other, out, resume=True, threads=1)
     assert results.read_json(out / "config.json")["loading"]["t_max"] == 0.3
@@ -211,9 +210,7 @@ def test_a_run_that_reached_a_stop_resumes_with_a_later_one(tmp_path):
     """A cutting run that ended with the tip at ``a_stop``, resumed with a later ``a_stop``,
     goes on from its last step to the new one (same history up to there), and its summary and
     config describe the longer run."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting import cutting_config
-    cfg = cutting_config(tau=0.0, quick=True)
+    cfg = cutting(tau=0.0, quick=True)
     out = tmp_path / "run"
     first = run(cfg.replace(loading=cfg.loading.replace(a_stop=11.5)), out, threads=1).summary
     assert first["status"] == "ok" and first["reached_a_stop"]
@@ -263,6 +260,7 @@ def test_task_manager_sets_ngsolves_thread_count_and_restores_it():
     dofs, ``bench/threads.py``), the requested count with threads, and what it was after.
     Until stop 31 a one-thread run left it at the default (all cores)."""
     import ngsolve as ngs
+
     from ngvpf.runner import ngsolve_threads, task_manager
 
     before = ngsolve_threads()

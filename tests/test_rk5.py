@@ -1,8 +1,6 @@
 """The paper's explicit viscous update: Lawson's fifth-order Runge-Kutta method on the flow
 rule (MODEL.md section 3), its step limit, and its use in a run (u-Cv alternation)."""
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,11 +8,15 @@ from scipy.integrate import solve_ivp
 
 from ngvpf import energies
 from ngvpf.kinematics import MembraneKinematics, Sym3
-from ngvpf.params import ParameterError, Solver
-from ngvpf.viscous import (LAWSON5_A, LAWSON5_B, LAWSON5_STABILITY, ViscousStrain,
-                           lawson5_integrate, lawson5_substeps)
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+from ngvpf.params import ParameterError, Scheme, staggered_solver
+from ngvpf.viscous import (
+    LAWSON5_A,
+    LAWSON5_B,
+    LAWSON5_STABILITY,
+    ViscousStrain,
+    lawson5_integrate,
+    lawson5_substeps,
+)
 
 
 def stability_function(z):
@@ -80,7 +82,7 @@ def test_flow_rule_spectral_radius_bound():
         V2 /= math.sqrt(np.linalg.det(V2))
         v = np.array([V2[0, 0], V2[0, 1], V2[1, 1]])
 
-        def f(x):
+        def f(x, C=C):
             return np.asarray(kin.stored_array(energies.viscous_rate(C, kin.viscous_tensor(x),
                                                                      1.0)), dtype=float)
 
@@ -115,7 +117,7 @@ def test_explicit_update_in_a_broken_element(square_mesh):
     out = cv._arrays(cv.gf)
     assert m == 4096                       # 1e4 / (0.9 * 3.734) = 2976 -> 4096
     for k, rtol in ((0, 1e-3), (1, 1e-4)):   # a broken and a sound point
-        ref = solve_ivp(lambda s, v: kin.stored_array(energies.viscous_rate(
+        ref = solve_ivp(lambda s, v, k=k: kin.stored_array(energies.viscous_rate(
             kin.viscous_tensor(c[:, k]), kin.viscous_tensor(v), 1.0)), (0, 1), [1.0, 0.0, 1.0],
             method="Radau", rtol=1e-11, atol=1e-12).y[:, -1]
         same = lam == lam[k]
@@ -129,19 +131,20 @@ def test_explicit_update_in_a_broken_element(square_mesh):
 
 
 def test_rk5_needs_the_staggered_scheme():
-    with pytest.raises(ParameterError, match="viscous_scheme"):
-        Solver(viscous_scheme="rk5", scheme="coupled")
-    with pytest.raises(ParameterError, match="viscous_scheme"):
-        Solver(viscous_scheme="rk4")
+    with pytest.raises(ParameterError, match=r"scheme.viscous = 'rk5' needs .*coupling"):
+        Scheme(viscous="rk5", coupling="coupled")
+    with pytest.raises(ParameterError, match="scheme.viscous = 'rk4' is not one of"):
+        Scheme(viscous="rk4", coupling="staggered")
 
 
 def relaxation_error(viscous_scheme):
     """Largest stress error of the quick relaxation run (stretch 2, beta = 1, hold dt 1e-2)
     against the material-point ODE integrated along the run's own stretch history."""
-    from bar_relaxation import configs
     from ngvpf.runner import run
-    cfg = configs(quick=True)["level_2"]
-    cfg = cfg.replace(solver=cfg.solver.replace(viscous_scheme=viscous_scheme, cv_tol=1e-10))
+    from ngvpf.studies import bar_relaxation
+    cfg = bar_relaxation(2.0, quick=True)
+    cfg = cfg.replace(solver=cfg.solver.changed(scheme={"viscous": viscous_scheme},
+                                                tolerances={"cv_tol": 1e-10}))
     hist = run(cfg, None).history
     t = np.array([0.0] + [r["t"] for r in hist])
     lam = 1.0 + np.array([0.0] + [r["ubar"] for r in hist]) / cfg.geometry.length
@@ -167,12 +170,14 @@ def pure_shear_relaxation(square_mesh, viscous_scheme, time_scheme, dt, t_end=1.
     """Unit square held in pure shear (lambda = 2, rollers top and bottom) from Cv = I: the
     right-edge reaction after ``t_end`` (tau = 1, beta = 5), stepping the model directly."""
     import ngsolve as ngs
+
     from ngvpf.model import PhaseFieldModel
     from ngvpf.params import Discretisation, Material
     lam = 2.0
     m = PhaseFieldModel(square_mesh, MembraneKinematics, Material(beta=5.0, chi=math.inf, tau=1.0),
-                        Discretisation(), Solver(viscous_scheme=viscous_scheme, cv_tol=1e-12,
-                                                 time_scheme=time_scheme),
+                        Discretisation(),
+                        staggered_solver(scheme={"viscous": viscous_scheme, "time": time_scheme},
+                                         tolerances={"cv_tol": 1e-12}),
                         u_dirichlet={"dirichletx": "left|right", "dirichlety": "bottom|top"})
     m.set_viscous_mode("evolve")
     m.u.Set(((lam - 1) * ngs.x, 0.0))

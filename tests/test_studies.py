@@ -1,23 +1,92 @@
-"""The study scripts run end to end in their quick form and write what they promise."""
+"""The studies run end to end from their scripts and from ``ngvpf study``, and write what they
+promise; the study helpers."""
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from ngvpf import results
+from ngvpf.studies import STUDIES, cutting
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_study(name, out, *extra):
-    cmd = [sys.executable, str(ROOT / "studies" / f"{name}.py"), "--quick", "--quiet",
-           "--out", str(out), *extra]
+def run_script(name, out, *extra, quick=True):
+    cmd = [sys.executable, str(ROOT / "studies" / f"{name}.py"), *(["--quick"] if quick else []),
+           "--quiet", "--out", str(out), *extra]
     subprocess.run(cmd, check=True, cwd=ROOT, timeout=900)
     return json.loads((out / "summary.json").read_text())
 
 
+#: the smallest setting of each study: one or two cases, the cracks stopped after a short
+#: growth (a_stop 6 on the reduced specimen, whose crack starts at 5, or t_max 4 for the slow
+#: viscous cases, which take t = 69 to get there at tau = 1), the pre-notched stretch ended at
+#: 1.1, the bar stopped at damage onset at the fastest rate; what is checked is that the study
+#: starts, runs its cases through its command and writes its report
+SMALLEST = {
+    "bar_relaxation": ["--levels", "2"],
+    "bar_rupture": ["--rates", "10", "--set", "loading.stop=onset"],
+    "cutting": ["--a-stop", "6"],
+    "cutting_tau_beta": ["--betas", "5", "--taus", "0.3", "--set", "loading.a_stop=6",
+                         "--set", "loading.t_max=4"],
+    "cutting_prestretch": ["--pairs", "5:0.1", "--lambdas", "2", "--set", "loading.a_stop=6"],
+    "cutting_fields": ["--set", "loading.a_stop=6", "--set", "loading.t_max=4"],
+    "cutting_convergence": ["--only", "quick_lam2_beta5_tau0", "--set", "loading.a_stop=6"],
+    "prenotched_tau01": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
+    "prenotched_tau100": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
+}
+#: the report files of each study
+REPORTS = {
+    "bar_relaxation": ["fig4_relaxation.png", "relaxation.csv"],
+    "bar_rupture": ["fig5_rupture.png", "damage_profiles.csv"],
+    "cutting": ["fig6_speed.png", "crack.csv", "fields/fields.pvd"],
+    "cutting_tau_beta": ["fig7_speed_tau.png", "fig12_tearing.png", "speed_tau_beta.csv"],
+    "cutting_prestretch": ["fig13_speed_prestretch.png", "speed_prestretch.csv"],
+    "cutting_fields": ["fig8_9_tau.png"],
+    "cutting_convergence": ["convergence.csv"],
+    "prenotched_tau01": ["stress_stretch_tau0.1.png", "powers_tau0.1.png", "prenotched.csv"],
+    "prenotched_tau100": ["stress_stretch_tau100.png", "prenotched.csv"],
+}
+
+
+def test_every_study_has_a_smallest_setting_and_a_script():
+    assert set(SMALLEST) == set(STUDIES) == set(REPORTS)
+    assert {p.stem for p in (ROOT / "studies").glob("*.py")} == set(STUDIES)
+
+
+@pytest.mark.parametrize("name", sorted(SMALLEST))
+def test_each_study_command_runs_end_to_end(name, tmp_path):
+    out = tmp_path / "out"
+    extra = list(SMALLEST[name])
+    if STUDIES[name].shared_cases:
+        extra += ["--cases", str(tmp_path / "cases")]
+    s = run_script(name, out, *extra)
+    for f in REPORTS[name]:
+        assert (out / f).stat().st_size > 0, f
+    if STUDIES[name].single:
+        assert s["status"] == "ok"
+    else:
+        assert s["study"] == name and s["quick"] is True
+        info = json.loads((out / "study.json").read_text())
+        assert info["study"] == name and all(v is not None for v in info["cases"].values())
+
+
+def test_study_all_runs_every_study_in_order(monkeypatch, tmp_path):
+    """``ngvpf study all`` runs each study once, into OUT/<study>, with the options given."""
+    from ngvpf import cli
+    calls = []
+    monkeypatch.setattr(cli, "_one_study",
+                        lambda study, args, out, axes, options: calls.append(
+                            (study.name, Path(out), args.quick, args.jobs)) or 0)
+    assert cli.main(["study", "all", "--quick", "--jobs", "2", "--out", str(tmp_path)]) == 0
+    assert calls == [(n, tmp_path / n, True, 2) for n in STUDIES]
+
+
 def test_bar_relaxation_quick(tmp_path):
-    s = run_study("bar_relaxation", tmp_path)
+    s = run_script("bar_relaxation", tmp_path)
     assert s["levels"] == [1.5, 2.0, 3.0, 4.0]
     for k in ("stress_at_hold", "apparent_time"):
         assert len(s[k]) == 4
@@ -29,14 +98,16 @@ def test_bar_relaxation_quick(tmp_path):
     for lev, p in zip(s["levels"], s["stress_at_hold"]):
         assert p == pytest.approx(2 * (lev - lev ** -2), rel=2e-3)
     assert (tmp_path / "fig4_relaxation.png").stat().st_size > 10_000
+    # each run writes its profiles as a ParaView series
+    assert (tmp_path / "level_2" / "fields" / "fields.pvd").exists()
     # a second call reuses the finished cases instead of refusing or recomputing
-    s2 = run_study("bar_relaxation", tmp_path)
+    s2 = run_script("bar_relaxation", tmp_path)
     assert s2["apparent_time"] == s["apparent_time"]
 
 
 @pytest.mark.slow
 def test_bar_rupture_quick(tmp_path):
-    s = run_study("bar_rupture", tmp_path)
+    s = run_script("bar_rupture", tmp_path)
     assert s["rate_tau_v"] == [0.1, 1.0, 10.0]
     for k in ("onset_stretch", "onset_stress", "peak_stress", "peak_stretch",
               "energy_balance_error"):
@@ -51,10 +122,7 @@ def test_bar_rupture_quick(tmp_path):
 def test_finished_run_ignores_only_the_stop_length(tmp_path):
     """A study collecting its cases takes the finished run of the same case that got furthest,
     whatever crack length ended it, and nothing of another case or of a failed run."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting import cutting_config
-    from ngvpf import results
-    from ngvpf.study import collect_cases, finished_run
+    from ngvpf.sweep import collect_cases, finished_run
 
     def fake(name, cfg, status="ok", a_final=None):
         d = tmp_path / name
@@ -62,27 +130,25 @@ def test_finished_run_ignores_only_the_stop_length(tmp_path):
         results.write_json(d / "config.json", cfg.to_dict())
         results.write_json(d / "summary.json", {"status": status, "a_final": a_final})
 
-    base = cutting_config(tau=0.1, quick=True)
+    base = cutting(tau=0.1, quick=True)
     at = lambda a: base.replace(loading=base.loading.replace(a_stop=a))
     fake("short", at(12.0), a_final=12.0)
     fake("long", at(18.0), a_final=18.0)
     fake("failed", at(20.0), status="failed", a_final=19.0)
-    fake("other", cutting_config(tau=0.3, quick=True), a_final=20.0)
+    fake("other", cutting(tau=0.3, quick=True), a_final=20.0)
     assert finished_run(tmp_path, base).name == "long"
-    assert finished_run(tmp_path, cutting_config(tau=1.0, quick=True)) is None
-    got = collect_cases({"a": base, "b": cutting_config(tau=1.0, quick=True)}, tmp_path)
+    assert finished_run(tmp_path, cutting(tau=1.0, quick=True)) is None
+    got = collect_cases({"a": base, "b": cutting(tau=1.0, quick=True)}, tmp_path)
     assert list(got) == ["a"] and got["a"]["run_dir"].endswith("long")
 
 
 def test_a_run_that_reached_a_stop_does_not_depend_on_t_max(tmp_path):
     """A study reuses a finished case stored with another time limit only if that limit did not
-    end it (the crack reached a_stop); a run cut short by t_max is run again."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting import cutting_config
-    from ngvpf import results
-    from ngvpf.study import finished_same_run
+    end it (the crack reached a_stop); a run cut short by t_max is run again; other output
+    settings are the same run."""
+    from ngvpf.sweep import finished_same_run
 
-    cfg = cutting_config(tau=0.1, quick=True)
+    cfg = cutting(tau=0.1, quick=True)
     old = cfg.replace(loading=cfg.loading.replace(t_max=100.0))
     for name, reached in (("reached", True), ("cut", False)):
         d = tmp_path / name
@@ -92,8 +158,9 @@ def test_a_run_that_reached_a_stop_does_not_depend_on_t_max(tmp_path):
     assert finished_same_run(tmp_path / "reached", cfg)
     assert not finished_same_run(tmp_path / "cut", cfg)
     assert finished_same_run(tmp_path / "cut", old)
+    assert finished_same_run(tmp_path / "cut", old.replace(output=old.output.replace(every=7)))
     # any other change is another run
-    assert not finished_same_run(tmp_path / "reached", cutting_config(tau=0.3, quick=True))
+    assert not finished_same_run(tmp_path / "reached", cutting(tau=0.3, quick=True))
 
 
 @pytest.mark.slow
@@ -105,11 +172,11 @@ def test_cutting_fields_collects_a_shortened_run(tmp_path):
     cmd = [sys.executable, str(ROOT / "studies" / "cutting.py"), "--quick", "--quiet",
            "--tau", "0.3", "--a-stop", "16", "--out", str(cases / "lam2_beta5_tau0.3_a16")]
     subprocess.run(cmd, check=True, cwd=ROOT, timeout=900)
-    s = run_study("cutting_fields", tmp_path / "fields", "--collect", "--cases", str(cases))
+    s = run_script("cutting_fields", tmp_path / "fields", "--collect", "--cases", str(cases))
     snaps = {r["case"]: r["snapshot"] for r in s["fig8_9_tau"]}
     assert snaps["quick_lam2_beta5_tau1"] is None
-    assert snaps["quick_lam2_beta5_tau0.3"].endswith("lam2_beta5_tau0.3_a16/fields/a15.vtu")
-    assert Path(snaps["quick_lam2_beta5_tau0.3"]).exists()
+    assert snaps["quick_lam2_beta5_tau0.3"].endswith("lam2_beta5_tau0.3_a16/fields/fields.pvd")
+    assert (cases / "lam2_beta5_tau0.3_a16" / "fields" / "a15.vtu").exists()
     assert (tmp_path / "fields" / "fig8_9_tau.png").stat().st_size > 10_000
     assert not (cases / "quick_lam2_beta5_tau1").exists()
 
@@ -119,14 +186,15 @@ def test_structured_limit_extrapolates_only_an_asymptotic_sequence():
     sizes only where they converge, and otherwise gives the finest speed as a lower estimate
     of the limit if the sequence rises at every refinement: the stored elastic speeds (steps
     0.356, 0.101, 0.136) give no limit; a sequence q0 - C h^2 gives q0 back."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting_convergence import STRUCTURED_H, structured_limit
-    from ngvpf.problems.membrane import BAND_SPEEDS
+    from ngvpf.studies.cutting_convergence import STRUCTURED_H, structured_limit
 
     def rows(q):
         return [{"sequence": "structured", "band_h": h, "window_speed": v}
                 for h, v in zip(STRUCTURED_H, q)]
-    stored = [BAND_SPEEDS[0.0][("structured", "alternating", h)] for h in STRUCTURED_H]
+    table = results.read_csv(ROOT / "validation" / "cutting_speeds.csv")
+    seq = {r["band_h"]: r["speed"] for r in table if r["tau"] == 0.0 and r["a_to"] == 65.0
+           and r["band_diagonal"] == "alternating"}
+    stored = [seq[h] for h in STRUCTURED_H]
     out = structured_limit(rows(stored))
     assert out["limit"] is None and "does not converge" in out["why"]
     assert out["lower_estimate"] == stored[-1] == 5.1619
@@ -140,25 +208,30 @@ def test_structured_limit_extrapolates_only_an_asymptotic_sequence():
 
 
 def test_cell_fit_of_the_study_is_the_plane_of_the_stored_table():
-    """The convergence study's plane through its runs and the package's estimated limit are the
-    same fit (:func:`ngvpf.problems.membrane.cell_plane`): rows made from the stored elastic
-    table give ``cell_limit(0)``'s limit and use exactly its runs in range; a missing window
-    speed (NaN) drops a row; rows that do not determine the plane give ``None`` and why."""
-    sys.path.insert(0, str(ROOT / "studies"))
-    from cutting_convergence import cell_fit
-    from ngvpf.problems.membrane import (CELL_SPEEDS, MembraneGeometry, cell_limit,
-                                         cell_sizes)
+    """The convergence study's plane through its runs and the limit of the stored table are
+    the same fit (:func:`~ngvpf.studies.cutting_convergence.cell_plane`): rows made from the
+    elastic table give its limit and use exactly its runs in range; a missing window speed
+    (NaN) drops a row; rows that do not determine the plane give ``None`` and why."""
+    from ngvpf.geometry import band_cell_sizes
+    from ngvpf.params import MembraneGeometry
+    from ngvpf.studies.cutting_convergence import cell_fit, table_limits
 
+    table = results.read_csv(ROOT / "validation" / "cutting_speeds.csv")
+    ref = table_limits(table, 0.0)["cell_fit"]
     rows = []
-    for (h, hx), v in CELL_SPEEDS[0.0].items():
-        cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
-        rows.append({"case": f"{h}x{hx}", "sequence": "cells", "cell_across": cx,
-                     "cell_along": cy, "cell_window_speed": v})
+    for r in table:
+        if not (r["tau"] == 0.0 and r["a_to"] == 45.0 and r["band_diagonal"] == "alternating"
+                and r["order_u"] == 1):
+            continue
+        hx = r["band_h_across"] if r["band_h_across"] != "" else None
+        cx, cy = band_cell_sizes(MembraneGeometry(band_h=r["band_h"], band_h_across=hx,
+                                                  band_mesh="structured"))
+        rows.append({"case": f"{r['band_h']}x{hx}", "sequence": "cells", "cell_across": cx,
+                     "cell_along": cy, "cell_window_speed": r["speed"]})
     rows.append({"case": "unfinished", "sequence": "cells", "cell_across": 0.1,
-                 "cell_along": 0.1, "cell_window_speed": float("nan")})
+                 "cell_along": 0.1, "cell_window_speed": math.nan})
     rows.append({"case": "netgen", "sequence": "free", "cell_across": 0.1,
                  "cell_along": 0.1, "cell_window_speed": 9.0})
-    ref = cell_limit(0.0)
     out = cell_fit(rows)
     assert out["limit"] == ref["limit"] and out["max_residual"] == ref["max_residual"]
     assert out["cases"] == [f"{r[0]}x{r[1]}" for r in ref["runs"]]

@@ -1,13 +1,13 @@
 """The displacement problem against homogeneous analytic states (MODEL.md section 7)."""
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 
 from ngvpf.kinematics import MembraneKinematics
 from ngvpf.model import PhaseFieldModel
-from ngvpf.params import BarGeometry, Discretisation, Material, Solver
+from ngvpf.params import BarGeometry, Discretisation, Material, staggered_solver
 from ngvpf.problems.bar import BarProblem
 
 
@@ -19,7 +19,7 @@ def test_uniaxial_stretch_nominal_stress(mode, factor, order):
     geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
                        weak_width=0.5, weak_factor=1.0)
     p = BarProblem(Material(beta=beta, chi=math.inf, tau=1.0), geom,
-                   Discretisation(order_u=order), Solver())
+                   Discretisation(order_u=order), staggered_solver())
     p.model.set_viscous_mode(mode)
     p.model.u.vec[:] = 0.0
     p.model.u_n.vec[:] = 0.0
@@ -34,7 +34,7 @@ def test_uniaxial_stretch_nominal_stress(mode, factor, order):
 
 def membrane_model(mesh, beta, order):
     return PhaseFieldModel(mesh, MembraneKinematics, Material(beta=beta, chi=math.inf, tau=1.0),
-                           Discretisation(order_u=order), Solver(),
+                           Discretisation(order_u=order), staggered_solver(),
                            u_dirichlet={"dirichletx": "left|right", "dirichlety": "bottom|top"})
 
 
@@ -79,7 +79,7 @@ def _elastic_bar():
     geom = BarGeometry(length=10.0, h_fine=0.5, fine_half_width=2.0, h_coarse=1.0,
                        weak_width=0.5, weak_factor=1.0)
     return BarProblem(Material(beta=0.0, chi=1.0, tau=0.0), geom, Discretisation(order_u=1),
-                      Solver())
+                      staggered_solver())
 
 
 @pytest.mark.parametrize("c,theta_used", [(0.5, 1.0), (1.5, 0.5), (40.0, 0.0)])
@@ -108,7 +108,7 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
     # d at theta = 1: d_n + (d_n - d_(n-1)), not shortened with u's theta
     d_ext = 0.2 + 0.1 * 1.0
     assert np.allclose(m.d.vec.FV().NumPy()[free], d_ext)
-    # Solver.predictor_d_max: the same start for u; d at most max(d_n, d_max) (0: d = d_n)
+    # scheme.predictor_d_max: the same start for u; d at most max(d_n, d_max) (0: d = d_n)
     for d_max, d_start in ((0.0, 0.2), (0.25, min(0.25, d_ext)), (1.0, d_ext)):
         m.restore()
         assert p.set_load(0.0, 1.0, d_max=d_max) == theta_used
@@ -123,7 +123,7 @@ def test_predictor_is_shortened_to_an_admissible_start(c, theta_used):
 
 
 def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
-    """``Solver.predictor_d_order = 2``: with ``rho = (t_(n-1) - t_(n-2)) / (t_n - t_(n-1))``
+    """``scheme.predictor_d_order = 2``: with ``rho = (t_(n-1) - t_(n-2)) / (t_n - t_(n-1))``
     the extrapolated ``d`` is the quadratic through the last three states.  For a history
     ``d(t) = 0.4 + 0.3 t + 0.1 t^2`` at t = -1.5, -1, 0 (rho 0.5) it is ``d(theta)`` exactly,
     within ``[d_n, max(d_n, d_max)]``; without ``rho`` the linear extrapolation; and the

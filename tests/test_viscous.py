@@ -1,8 +1,8 @@
 """The viscous-strain update against the material-point ODE (MODEL.md sections 3 and 7)."""
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
@@ -118,7 +118,7 @@ def test_unimodular_after_1000_large_steps():
     n = 500
     v11, v12, v22 = np.ones(n), np.zeros(n), np.ones(n)
     worst = 0.0
-    for k in range(1000):
+    for _ in range(1000):
         lam = np.exp(rng.uniform(-1, np.log(200.0), n))
         sh = rng.uniform(-3, 3, n)
         F = np.array([[lam, sh], [np.zeros(n), 1 / np.sqrt(lam)]])
@@ -171,7 +171,7 @@ def bdf2_march(C_of_t, cv0, dt, n, store):
     from ngvpf.viscous import bdf2_weights
     prev, cur = None, cv0
     t = 0.0
-    for k in range(n):
+    for _ in range(n):
         t += dt
         C = C_of_t(t)
         if prev is None:
@@ -222,9 +222,9 @@ def test_numpy_update_equals_the_interpolated_one(square_mesh):
     evolving (BDF2 base, h per point), after a check that the points are stored triangle by
     triangle (which a reordered triangle list fails)."""
     from ngvpf.model import PhaseFieldModel
-    from ngvpf.params import Discretisation, Material, Solver
+    from ngvpf.params import Discretisation, Material, staggered_solver
     m = PhaseFieldModel(square_mesh, MembraneKinematics, Material(beta=5.0, chi=15.0, tau=1.0),
-                        Discretisation(order_u=1), Solver(time_scheme="bdf2"),
+                        Discretisation(order_u=1), staggered_solver(scheme={"time": "bdf2"}),
                         u_dirichlet={})
     m.u.Set((0.3 * ngs.x * ngs.y, -0.2 * ngs.x + 0.1 * ngs.y * ngs.y))
     # a non-uniform Cv_n and Cv_n-1, so that the BDF2 base differs from point to point

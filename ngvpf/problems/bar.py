@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 
 from ..geometry import bar_mesh
 from ..kinematics import BarKinematics
 from ..model import PhaseFieldModel
 from ..params import BarGeometry, Discretisation, Material, Solver
-from .base import LoadedProblem
+from .base import Case, LoadedProblem
 
 
 class BarProblem(LoadedProblem):
@@ -93,7 +93,7 @@ def interpolate_at(rows, i: int, s: float, key: str) -> float:
     return rows[i - 1][key] + s * (rows[i][key] - rows[i - 1][key])
 
 
-def relaxation_fit(t, P, P_inf, window=math.exp(-1.0)):
+def relaxation_fit(t, P, P_inf, window=1.0 / math.e):
     """Apparent relaxation time of the start of a relaxation curve.
 
     Fits ``P - P_inf = A exp(-(t - t0)/tau_a)`` by least squares on ``log(P - P_inf)`` over the
@@ -112,9 +112,13 @@ def relaxation_fit(t, P, P_inf, window=math.exp(-1.0)):
     return -1.0 / slope, math.exp(intercept), n
 
 
-class BarCase:
+class BarCase(Case):
     """A bar run: ``BarRun.loading.kind`` is ``"rate"`` (rupture at a constant stretch rate)
     or ``"relaxation"`` (ramp and hold)."""
+
+    SUMMARY_UNITS = {"rate": "rate", "onset_time": "time", "onset_stress": "stress",
+                     "peak_stress": "stress", "stress_at_hold": "stress", "stress_end": "stress",
+                     "equilibrium_stress": "stress", "t_end": "time"}
 
     def __init__(self, config, mesh=None):
         self.config = config
@@ -146,9 +150,6 @@ class BarCase:
                 Phase("hold", "evolve", t_end=ld.ramp_time + ld.hold_time,
                       load=lambda t: L * (ld.stretch - 1.0), dt_limit=lambda t: ld.hold_dt,
                       dt_start=min(ld.hold_dt, ld.dlog_max / r))]
-
-    def begin_phase(self, index, stepper):
-        pass
 
     # -- results -------------------------------------------------------------------------------
     def summarize(self, stepper) -> dict:

@@ -109,3 +109,65 @@ class LoadedProblem:
         self.ubar_prev = state["ubar_prev"]
         self._u_prev.FV().NumPy()[:] = state["u_prev"]
         self.model.d_prev.FV().NumPy()[:] = state["d_prev"]
+
+
+class Case:
+    """A run of a study: its problem, its loading phases, what it measures, summarises and
+    writes.  The runner (:mod:`ngvpf.runner`) calls these methods and nothing else.
+
+    Subclasses set ``self.config`` and ``self.problem`` in ``__init__(config, mesh=None)`` and
+    implement :meth:`phases` and :meth:`summarize`.
+    """
+
+    #: time at which the first phase starts
+    t_start = 0.0
+    #: summary key -> dimension (:data:`ngvpf.units.DIMENSIONS`): the quantities the summary
+    #: reports in SI units too when the run has physical constants
+    SUMMARY_UNITS: dict = {}
+
+    def phases(self) -> list:
+        """The loading phases (:class:`ngvpf.stepper.Phase`), in order."""
+        raise NotImplementedError
+
+    def begin_phase(self, index: int, stepper) -> None:
+        """Called before the first step of phase ``index`` (e.g. to restart the ledger)."""
+
+    def measure_extra(self) -> dict:
+        """Case-specific measurements of an accepted step (history columns)."""
+        return {}
+
+    def on_step(self, row: dict, stepper) -> None:
+        """Called after every accepted step (e.g. to keep the state at the peak stress)."""
+
+    def state(self) -> dict:
+        """What a checkpoint must hold of the case besides the problem and the fields: arrays
+        and JSON-able values only."""
+        return {}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`state`."""
+
+    def summarize(self, stepper) -> dict:
+        """The measured quantities of the run (the case's part of ``summary.json``)."""
+        raise NotImplementedError
+
+    def write_outputs(self, stepper, out) -> None:
+        """Files of a finished run beside ``history.csv`` (profiles, curves)."""
+
+    def crack_length(self, row: dict | None) -> float | None:
+        """The crack length at the accepted step ``row`` where the case tracks a running crack
+        (field snapshots at crack lengths), else ``None``."""
+        return None
+
+    def lambda_pre(self) -> float | None:
+        """The pre-stretch that normalises ``psi_neq_hat`` and ``P_neq_hat`` in field output
+        (``None``: those fields are not written)."""
+        return None
+
+    def progress(self, row: dict) -> tuple[float, float, str]:
+        """``(done, total, what)`` of a run at the accepted step ``row``, for a progress bar;
+        by default the time of the current phase."""
+        phase = next((p for p in self.phases() if p.name == row["phase"]), None)
+        if phase is None:
+            return 0.0, 1.0, row["phase"]
+        return row["t"], phase.t_end, f"t/{phase.t_end:.3g}"

@@ -17,15 +17,15 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import ngsolve as ngs
+import numpy as np
 
-from .. import energies, measure
-from ..geometry import membrane_mesh, structured_band_nodes
+from .. import measure
+from ..geometry import membrane_mesh
 from ..kinematics import MembraneKinematics
 from ..model import PhaseFieldModel
 from ..params import Discretisation, Material, MembraneGeometry, Solver
-from .base import LoadedProblem
+from .base import Case, LoadedProblem
 
 
 class MembraneProblem(LoadedProblem):
@@ -105,304 +105,7 @@ class MembraneProblem(LoadedProblem):
 # ---------------------------------------------------------------------------------------------
 # relaxed-sample cutting (Section 5.2)
 # ---------------------------------------------------------------------------------------------
-#: The step control of the cutting runs that is converged (``studies/cutting_convergence.py``,
-#: elastic case lambda_pre = 2, chi = 15): halving the damage change per step from these
-#: changes the steady speed by about 1 % (BDF2, so the default's step error is about -0.3 %).
-#: Finer settings count as converged too.  The band size is NOT converged, see
-#: :data:`BAND_SPEEDS`.
-CONVERGED_CUTTING = {"time_scheme": "bdf2", "dd_target": 0.1}
-
-#: Steady speed of the elastic case at other step settings, measured, relative to the default
-#: ones (same run, netgen's band h = 0.25, BDF2, dd 0.1: 4.339): key = (band_mesh, band_h,
-#: time_scheme, dd_target or "dt=<fixed step>"); measured on netgen's band only.
-MEASURED_SPEED_OFFSETS = {
-    ("free", 0.25, "bdf2", 0.2): 4.3830 / 4.3393 - 1.0,
-    ("free", 0.25, "euler", 0.05): 4.597 / 4.3393 - 1.0,
-}
-
-#: Mean speed over a in [31, 65] of the two measured cutting cases (lambda_pre 2, chi 15,
-#: beta 5, BDF2 dd 0.1; runs ``results/cutting_cases/lam2_beta5_tau{0,0.1}_*``), by band mesh:
-#: case tau -> {(band_mesh, band_diagonal, band_h) -> speed} (band_diagonal ``None`` for netgen's
-#: free band; 0: the crack arrested).  Netgen's bands scatter with the mesh; a single diagonal
-#: biases the crack by its orientation (rising fast, falling arrested at a = 12.8; at h 0.5 the
-#: crack does not start); the alternating pattern, which the mirror in the crack direction maps
-#: onto itself, rises at every refinement, in both cases.  The runs that are kept (config,
-#: summary, crack history) are in ``tests/data/reference_runs/``, and
-#: ``tests/test_reference_runs.py`` recomputes their entries from them.
-BAND_SPEEDS = {
-    0.0: {
-        ("free", None, 0.25): 4.3259, ("free", None, 0.22): 3.7380, ("free", None, 0.2): 4.2120,
-        ("free", None, 0.177): 4.4877, ("free", None, 0.125): 4.3750, ("free", None, 0.5): 0.0,
-        ("structured", "rising", 0.25): 5.3909, ("structured", "rising", 0.125): 5.7597,
-        ("structured", "falling", 0.25): 0.0,
-        ("structured", "alternating", 0.25): 4.5690,
-        ("structured", "alternating", 0.177): 4.9246,
-        ("structured", "alternating", 0.125): 5.0260,
-        ("structured", "alternating", 0.088): 5.1619,
-    },
-    0.1: {
-        ("free", None, 0.25): 2.3116, ("free", None, 0.177): 2.3863, ("free", None, 0.125): 2.3818,
-        ("structured", "rising", 0.25): 2.6286,
-        ("structured", "alternating", 0.25): 2.3235,
-        ("structured", "alternating", 0.177): 2.4553,
-        ("structured", "alternating", 0.125): 2.4774,
-        ("structured", "alternating", 0.088): 2.4909,
-    },
-}
-#: Mean speed over a in [31, 45] (:data:`CELL_WINDOW`) on structured bands with alternating
-#: diagonals, squares and rectangles, for the cases of :data:`BAND_SPEEDS`: tau ->
-#: {(band_h, band_h_across): speed} (band_h_across ``None``: squares).  The elastic square runs'
-#: histories were not kept (stop 13's notes give these windows); every other run is in
-#: ``tests/data/reference_runs/``.  The cells 0.25 x 0.15 and 0.25 x 0.154 (14 and 13 columns:
-#: 0.143 and 0.154 across) are the cells of the default band (``geometries/pure_shear.toml``,
-#: 0.154 across) and the next finer column width; they lie outside the fit's range
-#: (:data:`CELL_FIT_MAX_H`) and do not enter it.
-CELL_SPEEDS = {
-    0.0: {
-        (0.25, None): 4.583, (0.177, None): 4.936, (0.125, None): 5.038, (0.088, None): 5.173,
-        (0.25, 0.0625): 7.1631, (0.125, 0.0625): 5.6812, (0.0625, 0.125): 4.8165,
-        (0.177, 0.0625): 6.2620, (0.125, 0.088): 5.4089, (0.088, 0.0625): 5.3396,
-        (0.177, 0.1): 5.6304, (0.25, 0.15): 5.5704, (0.25, 0.154): 5.4378,
-    },
-    0.1: {
-        (0.177, None): 2.4619, (0.125, None): 2.4835, (0.088, None): 2.4966,
-        (0.125, 0.0625): 2.5482, (0.0625, 0.125): 2.4626,
-        (0.25, 0.15): 2.5996, (0.25, 0.154): 2.5699,
-    },
-}
-#: the window of :data:`CELL_SPEEDS`
-CELL_WINDOW = (31.0, 45.0)
-#: Every table above is P1 (displacement and phase field).  Mean speed over a in [31, 45]
-#: (:data:`CELL_WINDOW`) with higher-order displacements (d stays P1), the paper's specimen,
-#: default numerics otherwise: tau -> {(band_mesh, band_diagonal or None, band_h, order_u):
-#: speed}; the runs are in ``tests/data/reference_runs/``.  (P2 on the structured band and P3
-#: on the free band h 0.25 end early, stop 22 in ``bench/PERFORMANCE.md``.)
-ORDER_SPEEDS = {
-    0.0: {("free", None, 0.25, 2): 5.0762, ("free", None, 0.177, 2): 5.0868},
-    0.1: {("free", None, 0.25, 2): 2.4309, ("free", None, 0.177, 2): 2.4416},
-}
-#: cells that enter the fit of :func:`cell_limit`: at most this size in both directions (0.7
-#: l_f) and at most this aspect ratio.  Longer cells leave the plane through the others: the
-#: rectangles 0.25 x 0.0625 and 0.177 x 0.0625 (along x across, aspect 4 and 2.8) run 0.86
-#: and 0.36 faster than it, so the error is not first order in the sizes there.
-CELL_FIT_MAX_H = 0.18
-CELL_FIT_MAX_ASPECT = 2.0
-
-
-def in_cell_fit(h_across: float, h_along: float) -> bool:
-    """Whether cells ``h_across x h_along`` are in the range of the fit of :func:`cell_limit`
-    (:data:`CELL_FIT_MAX_H`, :data:`CELL_FIT_MAX_ASPECT`)."""
-    aspect = max(h_across / h_along, h_along / h_across)
-    return max(h_across, h_along) <= CELL_FIT_MAX_H and aspect <= CELL_FIT_MAX_ASPECT * (1 + 1e-9)
-
-
-def cell_sizes(geometry) -> tuple[float, float]:
-    """Mean cell size of a structured band across the crack line and along it (above the
-    initial crack): what :func:`ngvpf.measure.linear_limit` is fitted in."""
-    xs, ys = structured_band_nodes(geometry)
-    return float(np.diff(xs).mean()), float(np.diff(ys[ys >= geometry.crack_length]).mean())
-
-
-def cell_plane(cells) -> dict:
-    """The plane ``v0 + A h_across + B h_along`` (:func:`ngvpf.measure.linear_limit`) through
-    the ``cells`` ``[(h_across, h_along, speed)]`` that are in the fit's range
-    (:func:`in_cell_fit`).  Returns ``inside`` (one flag per cell: used in the fit), and either
-    ``fit`` (the result of :func:`~ngvpf.measure.linear_limit`) with ``why`` ``None``, or
-    ``fit`` ``None`` and ``why`` the fit was refused (fewer than three cells in range, or
-    cells of about one aspect ratio only)."""
-    inside = [in_cell_fit(cx, cy) for cx, cy, _ in cells]
-    use = [c for c, i in zip(cells, inside) if i]
-    try:
-        fit = measure.linear_limit([c[0] for c in use], [c[1] for c in use], [c[2] for c in use])
-    except ValueError as err:
-        return {"inside": inside, "fit": None, "why": str(err)}
-    return {"inside": inside, "fit": fit, "why": None}
-
-
-def cell_limit(tau: float = 0.0) -> dict | None:
-    """The mesh limit of the case ``tau`` over a in [31, 45]: the plane ``v0 + A h_across +
-    B h_along`` (:func:`ngvpf.measure.linear_limit`) through the runs of
-    :data:`CELL_SPEEDS` whose cells are in its range (:func:`in_cell_fit`); ``None`` while
-    these do not determine it (fewer than three, or cells of about one aspect ratio only:
-    :func:`ngvpf.measure.linear_limit`).  An estimate with an
-    uncertainty of a few per cent (its residuals and ``loo_limits``), not a converged run.
-
-    Squares alone cannot give it: in the elastic case refining across the crack line speeds
-    the crack up (the opening sits in one fully broken column of elements, whose fracture
-    energy grows with its width), refining along it slows it down, so the square sequence
-    creeps up with steps that do not shrink.  Returns the fit (``limit``, ``A``, ``B``,
-    ``residuals``, ``max_residual``, ``loo_limits``), the ``runs`` fitted (``[band_h,
-    band_h_across, h_across, h_along, speed]``), the runs ``outside`` the fit's range
-    (:func:`in_cell_fit`) with their offset from the plane appended, and the ``window``."""
-    if tau not in CELL_SPEEDS:
-        raise ValueError(f"cell_limit: tau = {tau!r} is not a measured case; measured: "
-                         f"{sorted(CELL_SPEEDS)}")
-    table = []
-    for (h, hx), v in CELL_SPEEDS[tau].items():
-        cx, cy = cell_sizes(MembraneGeometry(band_h=h, band_h_across=hx, band_mesh="structured"))
-        table.append([h, hx, cx, cy, v])
-    plane = cell_plane([r[2:] for r in table])
-    fit = plane["fit"]
-    if fit is None:             # too few runs, or cells of about one aspect ratio only
-        return None
-    runs = [r for r, i in zip(table, plane["inside"]) if i]
-    outside = [r for r, i in zip(table, plane["inside"]) if not i]
-    for r in outside:
-        r.append(r[4] - (fit["limit"] + fit["A"] * r[2] + fit["B"] * r[3]))
-    return {**fit, "runs": runs, "outside": outside, "window": list(CELL_WINDOW)}
-
-
-#: what each measured case is
-BAND_CASES = {0.0: "elastic case (lambda_pre 2, chi 15)",
-              0.1: "viscous case (lambda_pre 2, chi 15, beta 5, tau 0.1)"}
-#: relative offset from :func:`band_reference` within which a band counts as close to it
-#: (the accuracy target of the performance issue: 2 %)
-BAND_TOLERANCE = 0.02
-
-
-def band_reference(tau: float) -> dict:
-    """The reference speed of a measured case of :data:`BAND_SPEEDS` (``tau`` 0 or 0.1): that of
-    its finest structured band with alternating diagonals.  A lower estimate of the mesh limit,
-    not the limit: the sequence has risen at every refinement, and in the elastic case the
-    step from h 0.125 to 0.088 (+0.136) was larger than the one before (+0.101).
-
-    Returns ``speed``, ``band_h``, ``is_lower_estimate`` (the sequence rises at every
-    refinement), ``sequence`` (``[h, speed]`` from coarse to fine) and
-    ``extrapolation``: :func:`ngvpf.measure.richardson` of the finest three, or ``limit None``
-    and why it was refused."""
-    if tau not in BAND_SPEEDS:
-        raise ValueError(f"band_reference: tau = {tau!r} is not a measured case; measured: "
-                         f"{sorted(BAND_SPEEDS)}")
-    seq = sorted(((h, v) for (mesh, diag, h), v in BAND_SPEEDS[tau].items()
-                  if mesh == "structured" and diag == "alternating"), reverse=True)
-    hs, vs = zip(*seq)
-    lim = measure.sequence_limit(hs, vs)
-    ext = {k: lim[k] for k in ("limit", "order", "finest_error", "why") if k in lim}
-    return {"case": BAND_CASES[tau], "speed": vs[-1], "band_h": hs[-1],
-            "band_mesh": "structured", "band_diagonal": "alternating",
-            "is_lower_estimate": lim["rising"], "sequence": [list(p) for p in seq],
-            "extrapolation": ext, "cell_fit": cell_limit(tau)}
-
-
-def _band_against_reference(geometry, tau: float, order_u: int = 1) -> dict:
-    """The speed measured on this band in the case ``tau`` of :data:`BAND_SPEEDS` (the paper's
-    specimen only; with ``order_u`` > 1 :data:`ORDER_SPEEDS`), its offset from
-    :func:`band_reference` and a note."""
-    g = geometry
-    diag = g.band_diagonal if g.band_mesh == "structured" else None
-    # :data:`BAND_SPEEDS` holds square cells only
-    across = g.band_h_across if g.band_h_across not in (None, g.band_h) else None
-    band_fields = ("band_h", "band_mesh", "band_diagonal", "band_h_across")
-    ref_geom = MembraneGeometry()
-    paper = all(getattr(g, k) == getattr(ref_geom, k) for k in g.to_dict() if k not in band_fields)
-    p1 = order_u == 1             # the band tables are P1; higher orders over the cell window
-    v = (BAND_SPEEDS[tau].get((g.band_mesh, diag, g.band_h))
-         if paper and across is None and p1 else None)
-    # squares and rectangles over the window of the cell fit
-    if not p1:
-        cell_v = (ORDER_SPEEDS.get(tau, {}).get((g.band_mesh, diag, g.band_h, order_u))
-                  if paper and across is None else None)
-    else:
-        cell_v = (CELL_SPEEDS.get(tau, {}).get((g.band_h, across))
-                  if paper and g.band_mesh == "structured" and diag == "alternating" else None)
-    ref = band_reference(tau)
-    off = None if v is None or v == 0.0 else v / ref["speed"] - 1.0
-    what = f"{g.band_mesh} band" + (f" ({diag} diagonals)" if diag else "") + f" h {g.band_h:g}"\
-        + (f" ({across:g} across)" if across is not None else "") \
-        + (f" with P{order_u} displacements" if not p1 else "")
-    base = (f"{ref['case']}: mean speed over a in [31, 65] on the finest band measured "
-            f"(structured, alternating diagonals, h {ref['band_h']:g}) {ref['speed']:.3f}, "
-            + ("a lower estimate of the mesh limit (it has risen at every refinement)"
-               if ref["is_lower_estimate"] else "not the mesh limit")
-            + (f"; squares and rectangles together put the limit at "
-               f"{ref['cell_fit']['limit']:.2f} (a in [31, 45], first order in the cell's "
-               f"width and length)" if ref["cell_fit"] else ""))
-    close = [f"{m} h {h:g}" + (f" ({dg})" if dg else "")
-             for (m, dg, h), s in sorted(BAND_SPEEDS[tau].items(), key=lambda kv: -kv[0][2])
-             if s > 0.0 and h > ref["band_h"] and abs(s / ref["speed"] - 1.0) <= BAND_TOLERANCE]
-    if not paper:
-        note = f"{base}; this specimen (not the paper's) has not been measured"
-    elif v is None and cell_v is not None:
-        note = (f"{base}; the {what} gives {cell_v:.3f} over a in [{CELL_WINDOW[0]:g}, "
-                f"{CELL_WINDOW[1]:g}] (not run to a = 65)")
-    elif v is None:
-        note = f"{base}; the {what} has not been measured"
-    elif v == 0.0:
-        note = f"{base}; on the {what} the crack does not run through"
-    elif off == 0.0:
-        note = f"{base}; the {what} is that band"
-    else:
-        note = (f"{base}; the {what} gives {v:.3f}, {100 * off:+.1f} %"
-                + ("" if abs(off) <= BAND_TOLERANCE else "; within 2 % of it: "
-                   + (", ".join(close) if close
-                      else f"no band coarser than h {ref['band_h']:g} measured")))
-    fit = ref["cell_fit"]
-    # against the fit, the speed over the fit's window where measured (on the squares the
-    # windows [31, 45] and [31, 65] differ by 0.2-0.3 %)
-    v_lim = cell_v if cell_v is not None else v
-    off_lim = None if fit is None or not v_lim else v_lim / fit["limit"] - 1.0
-    if off_lim is not None:
-        note += f"; {100 * off_lim:+.1f} % from the estimated limit"
-    return {"speed_measured": v, "speed_measured_cell_window": cell_v,
-            "reference": ref["speed"], "reference_band_h": ref["band_h"],
-            "reference_is_lower_estimate": ref["is_lower_estimate"], "offset_from_reference": off,
-            "estimated_limit": fit["limit"] if fit else None,
-            "offset_from_estimated_limit": off_lim,
-            "within_2_percent": (None if v is None
-                                 else off is not None and abs(off) <= BAND_TOLERANCE),
-            "note": note}
-
-
-def band_numerics(geometry, order_u: int = 1) -> dict:
-    """How far the band of a cutting run (with displacements of degree ``order_u``) is from
-    the mesh limit, measured in the elastic case (:data:`BAND_SPEEDS`, :data:`ORDER_SPEEDS`,
-    :func:`band_reference`); always ``mesh_converged: False``: no band here is."""
-    g = geometry
-    return {"band_h": g.band_h, "band_mesh": g.band_mesh,
-            "band_diagonal": g.band_diagonal if g.band_mesh == "structured" else None,
-            "band_h_across": g.band_h_across, "mesh_converged": False,
-            **_band_against_reference(g, 0.0, order_u)}
-
-
-def cutting_numerics(config) -> dict:
-    """Whether a cutting configuration uses the converged step control, in what it differs
-    and, where measured (elastic case), how far its steady speed is from the converged one;
-    ``band``: how far its band is from the mesh limit (:func:`band_numerics`)."""
-    s, g = config.solver, config.geometry
-    fixed = s.dt0 == s.dt_max and s.dd_target >= 1.0     # no damage-rate step control
-    step = f"dt={s.dt_max:g}" if fixed else s.dd_target
-    differs = []
-    if s.time_scheme != CONVERGED_CUTTING["time_scheme"]:
-        differs.append(f"time_scheme = {s.time_scheme} (converged: bdf2)")
-    if fixed:
-        differs.append(f"fixed dt = {s.dt_max:g} instead of the damage-rate step control")
-    elif s.dd_target > CONVERGED_CUTTING["dd_target"]:
-        differs.append(f"dd_target = {s.dd_target:g} > {CONVERGED_CUTTING['dd_target']:g}")
-    out = {"step_converged": not differs, "differs_in": differs,
-           "reference": dict(CONVERGED_CUTTING),
-           "band": band_numerics(g, config.discretisation.order_u)}
-    tau = config.material.tau
-    if tau > 0.0 and not math.isinf(tau):
-        # the viscous tip zone (about v tau long) needs its own resolution: the band measured
-        # in the viscous case of Section 5.3
-        out["viscous_band"] = {"band_h": g.band_h,
-                               **_band_against_reference(g, 0.1, config.discretisation.order_u)}
-    if differs:
-        key = (g.band_mesh if g.band_h_across is None else None, g.band_h, s.time_scheme, step)
-        if key in MEASURED_SPEED_OFFSETS:
-            off = MEASURED_SPEED_OFFSETS[key]
-            out["speed_offset_measured"] = off
-            out["note"] = ("not the converged step control; measured in the elastic case: "
-                           + ("the crack does not run" if off is None else
-                              f"steady speed {100 * off:+.1f} % from the converged one"))
-        else:
-            out["speed_offset_measured"] = None
-            out["note"] = ("not the converged step control; the offset of these settings has "
-                           "not been measured: compare with studies/cutting_convergence.py")
-    return out
-
-
-class CuttingCase:
+class CuttingCase(Case):
     """Pre-stretch (Cv = C, t in [-2, -1]), insertion of the cut (Cv frozen, d raised on the
     crack segment, t in [-1, 0]), propagation (all fields evolve, t >= 0) until the tip reaches
     ``a_stop``.  The propagation phase starts the energy ledger afresh.
@@ -413,6 +116,13 @@ class CuttingCase:
     step resolves."""
 
     t_start = -2.0
+    SUMMARY_UNITS = {"steady_speed": "speed", "steady_speed_spread": "speed",
+                     "tearing_energy": "energy_per_area",
+                     "tearing_energy_viscous": "energy_per_area",
+                     "tearing_energy_fracture": "energy_per_area",
+                     "tearing_energy_analytic": "energy_per_area",
+                     "a_final": "length", "a_stop": "length", "t_final": "time",
+                     "t_end": "time", "energy_released": "energy_per_length"}
 
     def __init__(self, config, mesh=None):
         self.config = config
@@ -444,13 +154,26 @@ class CuttingCase:
                   dt_limit=lambda t: 1.0 / n2, dt_start=1.0 / n2, dt_max=1.0 / n2,
                   damage=False, check_balance=False),
             Phase("propagation", "evolve", t_end=ld.t_max, load=lambda t: up,
-                  stop=tip_reached, dt_start=self.config.solver.dt0),
+                  stop=tip_reached, dt_start=self.config.solver.steps.dt0),
         ]
 
     def begin_phase(self, index, stepper):
         if index == 2:
             e = self.problem.model.energies_now()
             stepper.ledger.start(e["E_stored"], e["E_frac"])
+
+    def lambda_pre(self) -> float:
+        return self.config.loading.lambda_pre
+
+    def crack_length(self, row):
+        return row["a"] if row is not None and row["phase"] == "propagation" else None
+
+    def progress(self, row: dict) -> tuple[float, float, str]:
+        """The crack length against ``a_stop`` in propagation, the pseudo-time before."""
+        if row["phase"] != "propagation":
+            return row["t"] + 2.0, 2.0, ""
+        a0 = self.config.geometry.crack_length
+        return row["a"] - a0, self.a_stop - a0, f"a={row['a']:.2f}/{self.a_stop:g}"
 
     def arrested(self, history) -> bool:
         """The tip has advanced less than ``arrest_length`` over the last
@@ -484,7 +207,7 @@ class CuttingCase:
                "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width),
                "a_final": rows[-1]["a"] if rows else g.crack_length,
                "t_final": rows[-1]["t"] if rows else 0.0,
-               "a_stop": self.a_stop, "numerics": cutting_numerics(cfg)}
+               "a_stop": self.a_stop}
         out["reached_a_stop"] = bool(out["a_final"] >= self.a_stop)
         out["arrested"] = bool(not out["reached_a_stop"] and self.arrested(stepper.history))
         led = stepper.ledger
@@ -532,76 +255,12 @@ class CuttingCase:
         })
         return out
 
-    def on_step(self, row, stepper, out):
-        """Field snapshots when the tip passes one of ``loading.snapshots``."""
-        if out is None or row["phase"] != "propagation" or len(stepper.history) < 2:
-            return
-        a_old = stepper.history[-2]["a"] if stepper.history[-2]["phase"] == "propagation" \
-            else self.config.geometry.crack_length
-        for level in self.config.loading.snapshots:
-            if a_old < level <= row["a"]:
-                self.snapshot(out / "fields", f"a{level:g}", row)
-
-    def snapshot(self, folder, name, row):
-        from .. import fields, plots, results
-        p = self.problem
-        f = fields.field_functions(p.model, p._u_prev, row["dt"], self.config.loading.lambda_pre)
-        fields.write_vtk(p.mesh, f, folder / name)
-        data = fields.vertex_values(p.mesh, f)
-        buf = __import__("io").BytesIO()
-        np.savez_compressed(buf, **data, a=row["a"], t=row["t"])
-        results.atomic_write_bytes(folder / f"{name}.npz", buf.getvalue())
-        plots.membrane_fields(data, row["a"], self.config.geometry.half_width,
-                              folder / f"{name}.png",
-                              title=f"a = {row['a']:.2f}, t = {row['t']:.3f}")
-
-    def write_outputs(self, stepper, out):
-        pass
 
 
 # ---------------------------------------------------------------------------------------------
 # pre-notched stretching (Section 5.3)
 # ---------------------------------------------------------------------------------------------
-#: Mesh sequence of the pre-notched runs, measured on the reduced specimen (half width 20,
-#: height 30, a0 = 5; its peak at band h 0.25, lambdadot 0.1 is the full-size one to 0.3 %),
-#: tau = 100, beta = 5, chi = 15, P1, default step control (halving the step moves every
-#: value by < 0.3 %): band_h -> (onset stretch, peak stress, peak stretch), per lambdadot.
-PRENOTCHED_MESH_SEQUENCE = {
-    0.1: {0.25: (1.3230, 6.1782, 1.5114), 0.177: (1.2730, 6.0630, 1.4984),
-          0.125: (1.2530, 5.8457, 1.4781), 0.088: (1.2330, 5.7611, 1.4710)},
-    0.004: {0.25: (1.4293, 3.9429, 1.5593), 0.125: (1.2993, 3.8921, 1.5393)},
-}
-
-
-def prenotched_numerics(config) -> dict:
-    """How far a pre-notched run's measured quantities are, at its band size, from those at
-    the finest band of :data:`PRENOTCHED_MESH_SEQUENCE` (``None`` where not measured)."""
-    h = config.geometry.band_h
-    offsets = {}
-    measured = config.discretisation.order_u == 1 and config.geometry.band_mesh == "free"
-    for rate, seq in PRENOTCHED_MESH_SEQUENCE.items() if measured else ():
-        finest = min(seq)
-        if h in seq:
-            offsets[f"lambdadot={rate:g}"] = {
-                "reference_band_h": finest,
-                **{k: seq[h][i] / seq[finest][i] - 1.0
-                   for i, k in enumerate(("onset_stretch", "peak_stress", "peak_stretch"))}}
-    out = {"band_h": h, "mesh_offsets_measured": offsets or None}
-    if offsets:
-        worst = max(abs(o["peak_stress"]) for o in offsets.values())
-        out["note"] = (f"band h {h:g}: peak stress {100 * worst:.1f} % or less above that at the "
-                       f"finest band measured (tau = 100, reduced specimen), which still falls "
-                       f"with refinement; onset and peak stretch per rate in "
-                       f"mesh_offsets_measured")
-    else:
-        out["note"] = (f"{config.geometry.band_mesh} band h {h:g}, order_u "
-                       f"{config.discretisation.order_u}: not in the measured mesh sequence "
-                       f"(netgen's bands, P1; "
-                       f"ngvpf.problems.membrane.PRENOTCHED_MESH_SEQUENCE)")
-    return out
-
-
-class PrenotchedCase:
+class PrenotchedCase(Case):
     """The pre-notched half specimen (``d = 1`` on the crack segment from the start, ``Cv = I``)
     stretched at ``lambda = 1 + lambdadot t`` until the nominal stress has fallen to
     ``stop_ratio`` of its peak.
@@ -613,6 +272,8 @@ class PrenotchedCase:
     """
 
     t_start = 0.0
+    SUMMARY_UNITS = {"lambdadot": "rate", "onset_stress": "stress", "onset_time": "time",
+                     "peak_stress": "stress", "a_final": "length", "t_end": "time"}
 
     def __init__(self, config, mesh=None):
         self.config = config
@@ -644,6 +305,14 @@ class PrenotchedCase:
         e = self.problem.model.energies_now()
         stepper.ledger.start(e["E_stored"], e["E_frac"])
 
+    def crack_length(self, row):
+        return None if row is None else row["a"]
+
+    def progress(self, row: dict) -> tuple[float, float, str]:
+        """The stretch against ``lambda_max`` (the run ends past the peak, usually before)."""
+        lmax = self.config.loading.lambda_max
+        return row["stretch"] - 1.0, lmax - 1.0, f"stretch={row['stretch']:.3f}"
+
     def measure_extra(self) -> dict:
         d = self.problem.model.d.vec.FV().NumPy()
         return {"d_ahead": float(np.max(d[self.ahead])) if self.ahead.size else 0.0}
@@ -654,7 +323,7 @@ class PrenotchedCase:
     def set_state(self, state):
         self.peak = state["peak"]
 
-    def on_step(self, row, stepper, out):
+    def on_step(self, row, stepper):
         if self.peak is None or row["stress"] > self.peak[0]:
             m = self.problem.model
             self.peak = (row["stress"], dict(row),
@@ -678,8 +347,7 @@ class PrenotchedCase:
         cfg, h = self.config, stepper.history
         ld = cfg.loading
         out = {"lambdadot": ld.lambdadot, "beta": cfg.material.beta, "chi": cfg.material.chi,
-               "tau": cfg.material.tau, "band_h": cfg.geometry.band_h,
-               "numerics": prenotched_numerics(cfg)}
+               "tau": cfg.material.tau, "band_h": cfg.geometry.band_h}
         led = stepper.ledger
         out["energy_balance_error"] = abs(led.residual) / max(abs(led.W_ext), 1e-300)
         io = next((i for i, r in enumerate(h) if r["d_ahead"] > ld.onset_level), None)

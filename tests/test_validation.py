@@ -1,0 +1,135 @@
+"""The measured reference data of ``validation/``: the tables are the stored runs, and what
+``docs/validation.md`` says of them follows from the tables.
+
+A reference run takes hours (the viscous structured band h 0.088: 8071 s on one thread), so
+each run that a table entry rests on keeps its ``config.json``, ``summary.json`` and
+``crack.csv`` (t, a of the propagation phase) in ``validation/reference_runs/<run>/``.  An
+entry's speed must be the mean speed over its window of that history, for the configuration
+that produced it, and every stored run must back an entry.
+"""
+import json
+from pathlib import Path
+
+import pytest
+
+from ngvpf import results
+from ngvpf.measure import speed_over
+from ngvpf.params import run_from_dict
+from ngvpf.studies.cutting_convergence import table_limits
+
+ROOT = Path(__file__).resolve().parents[1] / "validation"
+RUNS = sorted(p for p in (ROOT / "reference_runs").iterdir() if p.is_dir())
+TABLE = results.read_csv(ROOT / "cutting_speeds.csv")
+
+
+def _entry(tau, mesh, diag, h, across=None, order=1, a_to=65.0):
+    hits = [r for r in TABLE if r["tau"] == tau and r["band_mesh"] == mesh
+            and (r["band_diagonal"] or None) == diag and r["band_h"] == h
+            and (r["band_h_across"] if r["band_h_across"] != "" else None) == across
+            and r["order_u"] == order and r["a_to"] == a_to]
+    assert len(hits) == 1, (tau, mesh, diag, h, across, order, a_to)
+    return hits[0]
+
+
+def test_reference_runs_are_stored():
+    # at least the viscous reference (structured h 0.088); an empty store would make the
+    # tests below vacuous
+    assert any(p.name == "lam2_beta5_tau0.1_h0.088_struct_a65" for p in RUNS)
+    named = {r["run"] for r in TABLE if r["run"]}
+    assert named == {p.name for p in RUNS}, "every stored run backs an entry and vice versa"
+
+
+@pytest.mark.parametrize("run", RUNS, ids=lambda p: p.name)
+def test_table_speeds_are_the_stored_runs(run):
+    cfg = run_from_dict(json.loads((run / "config.json").read_text()))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "ok"
+    rows = results.read_csv(run / "crack.csv")
+    t, a = [r["t"] for r in rows], [r["a"] for r in rows]
+    entries = [r for r in TABLE if r["run"] == run.name]
+    assert entries
+    g = cfg.geometry
+    for e in entries:
+        # the entry describes the run's configuration
+        assert (e["tau"], e["band_mesh"], e["band_h"], e["order_u"]) == (
+            cfg.material.tau, g.band_mesh, g.band_h, cfg.discretisation.order_u)
+        # the table gives 4 decimals
+        assert e["speed"] == pytest.approx(speed_over(t, a, e["a_from"], e["a_to"]), abs=5e-5)
+
+
+def test_square_sequences_rise_at_every_refinement():
+    """The structured squares with alternating diagonals rise at every refinement in both
+    cases, so the finest band is a lower estimate of the limit; the elastic steps (0.356,
+    0.101, 0.136) do not shrink and give no extrapolation, the viscous finest three (2.4553,
+    2.4774, 2.4909) extrapolate to 2.512 at the observed order 1.4."""
+    el, vi = table_limits(TABLE, 0.0), table_limits(TABLE, 0.1)
+    assert [h for h, _ in el["sequence"]] == [0.25, 0.177, 0.125, 0.088]
+    for lim in (el, vi):
+        v = [s for _, s in lim["sequence"]]
+        assert v == sorted(v) and lim["extrapolation"]["rising"]
+    assert el["reference"] == 5.1619 and vi["reference"] == 2.4909
+    assert el["extrapolation"]["limit"] is None
+    assert "does not converge" in el["extrapolation"]["why"]
+    assert vi["extrapolation"]["limit"] == pytest.approx(2.5121, abs=1e-4)
+    assert vi["extrapolation"]["order"] == pytest.approx(1.42, abs=0.01)
+
+
+def test_cell_plane_gives_the_documented_limits():
+    """Squares and rectangles together: the plane v0 + A h_across + B h_along through the
+    cells up to 0.18 with aspect ratios up to 2 (finer across: faster; finer along:
+    slower)."""
+    fit = table_limits(TABLE, 0.0)["cell_fit"]
+    assert [r[:2] for r in fit["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
+                                            [0.125, 0.0625], [0.0625, 0.125], [0.125, 0.088],
+                                            [0.088, 0.0625], [0.177, 0.1]]
+    # left out: the h 0.25 squares and the cells longer than 0.18, of which only the longest
+    # (aspect 2.8 and 4) leave the plane by more than 0.3; the default's 0.25 x 0.154 and
+    # 0.25 x 0.15 lie on it to 1 %
+    assert [r[:2] for r in fit["outside"]] == [[0.25, None], [0.25, 0.0625], [0.177, 0.0625],
+                                               [0.25, 0.15], [0.25, 0.154]]
+    assert all(r[-1] > 0.3 for r in fit["outside"][1:3])
+    assert all(abs(r[-1]) < 0.06 for r in fit["outside"][3:])
+    assert fit["A"] < 0.0 < fit["B"]
+    assert fit["limit"] == pytest.approx(5.5063, abs=1e-4)
+    # the plane holds to about 1.6 % of the speed (largest residual 0.086), and leaving out
+    # any one run moves the limit by at most 2.0 %
+    assert fit["max_residual"] < 0.09
+    assert max(abs(v / fit["limit"] - 1.0) for v in fit["loo_limits"]) < 0.03
+    vf = table_limits(TABLE, 0.1)["cell_fit"]
+    assert [r[:2] for r in vf["runs"]] == [[0.177, None], [0.125, None], [0.088, None],
+                                           [0.125, 0.0625], [0.0625, 0.125]]
+    assert vf["A"] < 0.0 < vf["B"] and vf["limit"] == pytest.approx(2.5550, abs=1e-4)
+    # five runs for three coefficients: residuals up to 0.0086 (0.35 %); leaving out any one
+    # run moves the limit by at most 0.64 %
+    assert vf["max_residual"] < 0.01 and None not in vf["loo_limits"]
+    assert max(abs(v / vf["limit"] - 1.0) for v in vf["loo_limits"]) < 0.01
+
+
+def test_the_default_band_and_p2_against_the_estimated_limits():
+    """The figures of docs/validation.md: the default band (rectangles 0.25 along x 0.154
+    across) is -1.2 % (elastic) and +0.6 % (viscous) from the estimated limits, netgen's band
+    h 0.25 -21.4 % and -9.5 %, and P2 displacements on it -7.8 % and -4.9 % (-7.6 % and -4.4 %
+    at h 0.177)."""
+    lim = {tau: table_limits(TABLE, tau)["cell_fit"]["limit"] for tau in (0.0, 0.1)}
+    cases = [((0.0, "structured", "alternating", 0.25, 0.154, 1, 45.0), -0.012),
+             ((0.1, "structured", "alternating", 0.25, 0.154, 1, 45.0), +0.006),
+             ((0.0, "free", None, 0.25, None, 1, 65.0), -0.214),
+             ((0.1, "free", None, 0.25, None, 1, 65.0), -0.095),
+             ((0.0, "free", None, 0.25, None, 2, 45.0), -0.078),
+             ((0.1, "free", None, 0.25, None, 2, 45.0), -0.049),
+             ((0.0, "free", None, 0.177, None, 2, 45.0), -0.076),
+             ((0.1, "free", None, 0.177, None, 2, 45.0), -0.044)]
+    for key, off in cases:
+        assert _entry(*key)["speed"] / lim[key[0]] - 1.0 == pytest.approx(off, abs=1e-3), key
+    # a single diagonal biases the crack: rising runs fast, falling arrests (speed 0)
+    assert _entry(0.0, "structured", "falling", 0.25)["speed"] == 0.0
+    assert _entry(0.0, "structured", "rising", 0.25)["speed"] > 5.0
+
+
+def test_prenotched_mesh_sequence():
+    """The peak stress of the pre-notched runs (reduced specimen, tau = 100) falls with the
+    band: at lambdadot = 0.1 it is 7.2 % above the finest band measured at band h 0.25."""
+    rows = [r for r in results.read_csv(ROOT / "prenotched_mesh.csv") if r["lambdadot"] == 0.1]
+    peaks = [r["peak_stress"] for r in sorted(rows, key=lambda r: -r["band_h"])]
+    assert peaks == sorted(peaks, reverse=True)
+    assert peaks[0] / peaks[-1] - 1.0 == pytest.approx(0.072, abs=1e-3)
