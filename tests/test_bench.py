@@ -221,3 +221,23 @@ def test_bench_threads_times_both_thread_counts():
     bad = subprocess.run(cmd[:2] + ["--repeat", "0"], cwd=ROOT, capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode != 0 and "--repeat" in bad.stderr
+
+
+@pytest.mark.slow
+def test_bench_sweep_times_a_study_parallel_and_serial(tmp_path):
+    """``bench/sweep.py`` runs a study's cases with ``--jobs 2`` and one after another, and
+    reports both wall times and that the measured values agree (the same runs on other
+    thread counts)."""
+    out = tmp_path / "bench"
+    cmd = [sys.executable, str(ROOT / "bench" / "sweep.py"), "--quick", "--out", str(out),
+           "--betas", "5", "--taus", "0.3", "--set", "loading.a_stop=6",
+           "--set", "loading.t_max=4"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rep = json.loads((out / "bench_sweep.json").read_text())
+    assert set(rep["wall_s"]) == {"parallel", "serial"} and rep["speedup"] > 0
+    for which in ("parallel", "serial"):
+        cases = rep["cases"][which]
+        assert len(cases) == 2 and all(c["status"] == "ok" for c in cases.values())
+    assert all(v < 1e-6 for v in rep["largest_relative_difference"].values())
+    assert "speed-up of --jobs 2" in proc.stdout
