@@ -45,7 +45,6 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ngvpf import results
-from ngvpf.runner import performance
 from ngvpf.studies.cutting import cutting, cutting_paper
 from ngvpf.studies.cutting_convergence import table_limits
 from ngvpf.sweep import finished_run
@@ -207,10 +206,7 @@ def extrapolated_cost(rows, a_end, t_full=None, tail=0.3):
 def report(name, s, run_dir, t_full=None, a_end=A_RANGE[1]):
     """One configuration's figures (printed, and returned as a row); a run stopped before its
     tip reached ``a_end`` is costed to there (:func:`extrapolated_cost`)."""
-    perf = s.get("performance")
-    if perf is None:       # a run made before the summary carried it: from its history
-        perf = performance(results.read_csv(run_dir / "history.csv"))
-        perf["peak_memory_mb"] = float("nan")
+    perf = s["performance"]
     prop = perf["phases"].get("propagation", perf["total"])
     n = max(prop["steps"], 1)
     row = {"config": name, "description": CONFIGS[name][0], "run_dir": str(run_dir),

@@ -174,10 +174,9 @@ def step_figures(history, window=STEP_WINDOW):
             # attempts and the short steps after a cut (cheap, so they lower the median)
             "t_per_a_s": float(col["t_wall"][1:].sum()
                                / (float(rows[-1]["a"]) - float(rows[0]["a"]))),
-            # where the iterations go (means per step; histories from before these were
-            # recorded lack the coupled columns)
+            # where the iterations go (means per step)
             **{f"{k}_per_step": float(np.mean([float(r[k]) for r in rows]))
-               for k in WORK_COLUMNS if k in rows[0]}}
+               for k in WORK_COLUMNS}}
 
 
 def measure_steps(band_h, tau, out: Path, threads=1, window=STEP_WINDOW, quick=False,

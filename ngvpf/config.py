@@ -246,20 +246,29 @@ def _to_model(text: str, dim: str, key: str, scales: Physical | None) -> float:
 
 
 def load(path: Path, overrides: Iterable[tuple[str, Any]] = ()):
-    """The run configuration of a TOML or JSON file (or a run directory) with ``overrides``."""
+    """The run configuration of a TOML or JSON file (or a run directory) with ``overrides``;
+    an error of the file names the file."""
     data = read_file(path)
     try:
-        return from_mapping(data, overrides)
+        cfg = from_mapping(data)
     except ParameterError as err:
         raise ParameterError(f"{path}: {err}", err.key) from None
+    return changed(cfg, overrides)
 
 
 def changed(config, overrides: Iterable[tuple[str, Any]]):
-    """``config`` with ``overrides`` (``(dotted key, value)``), validated again."""
+    """``config`` with ``overrides`` (``(dotted key, value)``), validated again.  A change of a
+    physical constant derives the material's ``beta, chi, tau`` anew (unless the overrides set
+    them too)."""
     overrides = list(overrides)
     if not overrides:
         return config
-    return from_mapping(config.to_dict(), overrides)
+    data = config.to_dict()
+    keys = {k for k, _ in overrides}
+    if isinstance(data.get("physical"), dict) and any(k.startswith("physical.") for k in keys):
+        data["material"] = {k: v for k, v in data["material"].items()
+                            if k not in ("beta", "chi", "tau") or f"material.{k}" in keys}
+    return from_mapping(data, overrides)
 
 
 # ---------------------------------------------------------------------------------------------

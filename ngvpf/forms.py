@@ -13,11 +13,10 @@ the bracket is quadratic in ``d``: its Hessian depends on ``dt`` only.  :class:`
 takes the energy as the sum of a nonlinear and a quadratic part, assembles the Hessian of the
 quadratic part by the same ``Variation`` linearisation but only when its parameters change, and
 adds it to the Hessian of the nonlinear part.  Energy, gradient and Hessian are those of the
-sum, to round-off.  The nonlinear part does not depend on ``grad d``; measured on the default
-cutting mesh, one assembly of the coupled Hessian takes 0.36 s instead of 0.66 s (viscous,
-``bench/scaling.py``) and 0.07 s + 0.1 s once per step instead of 0.16 s (elastic).  With
-``affine_in`` the once-per-step assembly becomes a vector update: the damage viscosity's
-Hessian is ``1/dt`` times a fixed matrix.
+sum, to round-off.  The nonlinear part does not depend on ``grad d``, so its linearisation
+differentiates fewer components, and the coupled Hessian's assembly costs about half
+(``docs/numerics.md``).  With ``affine_in`` the once-per-step assembly becomes a vector
+update: the damage viscosity's Hessian is ``1/dt`` times a fixed matrix.
 """
 from __future__ import annotations
 
@@ -46,7 +45,7 @@ class SplitEnergyForm:
         ``K_q(p) = K_0 + K_1 / p`` (the damage viscosity ``3 chi/(4 dt) (d - d*)^2`` beside the
         fracture energy, ``p = dt/alpha``).  Then ``K_0`` and ``K_1`` are assembled once, by
         the same ``Variation`` at ``p = 1e300`` and ``p = 1``, and a new step length costs a
-        vector update instead of an assembly (28 ms of a 290 ms elastic cutting step).  The
+        vector update instead of an assembly (a tenth of an elastic cutting step).  The
         first combination is checked against a direct assembly at the current ``p``, so an
         energy that is not affine in ``1/p`` raises instead of being linearised wrongly.
     data_key : callable, optional
@@ -67,8 +66,7 @@ class SplitEnergyForm:
         ``3 chi/(4 dt) (d - d*)^2``, ``z = d*``).  Then ``V(y) = 1/2 y . K_1 y`` and
         ``F(x) = F(0) + b . x + 1/2 x . K_0 x`` with ``F(0)`` and ``b`` integrated once, and
         the expansion at a new data key is two matrix-vector products instead of an
-        integration of the quadratic part's energy and gradient (23 ms of a viscous cutting
-        step, one thread):
+        integration of the quadratic part's energy and gradient:
 
             E_q(x) = F(0) + b . x + 1/2 x . K_0 x + 1/(2p) (x - z) . K_1 (x - z),
             r_q(x) = b + K_0 x + K_1 (x - z) / p.

@@ -479,8 +479,8 @@ class PhaseFieldModel:
         """``det F`` of the displacement vector ``vec``: at the quadrature points, or for P1
         membranes (``det F`` constant in a triangle) one value per element, from the
         deformed and reference edge vectors ``det[x1 - x0, x2 - x0] / det[X1 - X0, X2 - X0]``
-        in numpy (a line search calls this at every trial point; on the default cutting mesh,
-        one thread, 1 ms against 17 ms for the interpolation at the points; tested equal)."""
+        in numpy (a line search calls this at every trial point; an order of magnitude faster
+        than the interpolation at the points, and equal to it, tested)."""
         if self._p1_edges is None:
             self._ut.vec.data = vec
             self._detF.Interpolate(self.kin.jacobian(self.kin.deformation(self._ut)))
@@ -719,10 +719,8 @@ class PhaseFieldModel:
         """``C`` at the viscous strain's points as a :class:`Sym3` of numpy arrays, for P1
         membranes (``F`` is constant in a triangle: ``[x1 - x0, x2 - x0] [X1 - X0, X2 - X0]^-1``
         from the vertex positions, repeated at the triangle's points); ``None`` otherwise.
-        On the default cutting mesh the viscous update takes 6 ms per step this way against
-        9 ms for the interpolation of the real-compiled update expression (medians of the
-        two-thread benchmark), and that expression is never compiled (6 s at the first
-        viscous step)."""
+        Faster than the interpolation of the compiled update expression, which then need not
+        be compiled at all."""
         if self._p1_edges is None:
             return None
         tri, X, _ = self._p1_edges
@@ -805,11 +803,7 @@ class PhaseFieldModel:
                     raise ValueError(f"checkpoint field {key!r} has {len(f[key])} values, "
                                      f"the space {len(v)}")
                 v.FV().NumPy()[:] = f[key]
-        # a checkpoint from before the quadratic predictor: d_(n-2) on the line through
-        # d_(n-1) and d_n at equal steps (the runner takes the step before as the last one),
-        # so that the first extrapolation after the resume is the linear one
-        self._d_prev2[:] = (f["d_prev2"] if "d_prev2" in f
-                            else 2.0 * np.asarray(f["d_prev"]) - np.asarray(f["d"]))
+        self._d_prev2[:] = f["d_prev2"]
         self._rates_n = tuple(f["rates"])
         self.set_viscous_mode(f["mode"])
 
@@ -822,8 +816,7 @@ class PhaseFieldModel:
         the viscous strain's rule (so that it reads the quadrature-point fields right), or
         ``None``.  Checked on a field of random point values: its integral must be
         ``weights . values``.  Integrating the ledger densities so takes less than half the
-        time of interpolating them at the points and summing (viscous, default cutting mesh,
-        one thread: 39 against 87 ms)."""
+        time of interpolating them at the points and summing."""
         order = 2 * self.disc.irs_order
         probe = ngs.GridFunction(self.cv.scalar_space)
         vals = probe.vec.FV().NumPy()

@@ -5,7 +5,7 @@ A step of a propagating crack changes the fields most near the tip: there the st
 Newton's method (the extrapolation of the last steps) is furthest from the solution and the
 damage's active set changes, while the far field is predicted well.  On finer bands the tip
 sweeps more nodes per step at the same crack advance, and the global Newton iterations it
-takes to settle grow with them (``bench/PERFORMANCE.md``, stop 28).  A minimisation over the
+takes to settle grow with them (``docs/numerics.md``).  A minimisation over the
 patch's interior dofs first, with the others fixed at the start point, settles the tip at the
 cost of the patch; the global iterations that follow correct the smooth rest
 (:meth:`ngvpf.model.PhaseFieldModel.solve_coupled`).

@@ -329,44 +329,24 @@ class ProjectedNewton:
     the decrement by ``chord_entry`` (3e-2) or more, up to ``chord_steps`` (5) chord steps
     with the last factorisation follow (a gradient and a solve each, about a sixth of an
     iteration), as long as each shrinks the decrement by ``chord_rate`` (0.3) and keeps the
-    active set; the convergence test is the same.  In the cutting runs this saves a third of
-    the assemblies (2.64 -> 1.77 per step) and a fifth of the wall time, with the same crack
-    history to 6 digits (entered at 1e-3 with rate 0.1 and 3 steps, stop 14).  Entered at
-    1e-2 with rate 0.3 and 5 steps (stop 24; default band, a = 10 -> 30, one thread): 2.28 ->
-    1.69 assemblies per step viscous and 1.59 -> 1.32 elastic, the time to reach a given
-    crack length the same to 2.6e-6; 14 % and 16 % off the propagation time of the two-thread
-    benchmark.  The viscous steps contract by 1e-3 to 4e-3 per full step (not
-    quadratically: the tip), just short of the old entry.  On finer bands the first full
-    step of a viscous step contracts by only 1/40 to 1/250, so the entry is 3e-2 (stop 27;
-    structured band 0.177, a in [25, 31], with ``d``'s predictor at the full ``theta``, see
-    :meth:`ngvpf.problems.base.LoadedProblem.set_load`): 1.92 -> 1.52 Newton iterations per
-    step, 0.50 -> 1.63 chord steps, 3.29 -> 3.02 factorisations (stop 26, with neither
-    change: 2.08 Newton; on the band 0.125, 2.89 -> 2.38 with both).
+    active set; the convergence test is the same.
 
     A full step whose predicted decrease is below ``quadratic_below`` (1e-8) times
     ``max(|E|, 1)`` is taken without comparing energies (the quadratic regime: an energy
     integration would confirm a decrease of at most 5e-9 |E|); it must still be admissible,
-    and the next iteration's decrement checks it.  At the cutting runs' tolerance 1e-8 the
-    regime decided little on the default band: 1e-6 and 1e-8 gave the same iterates there
-    (a = 10 -> 45, both cases, stop 26, before the last correction below).  On finer bands
-    1e-6 costs iterations (elastic, structured 0.177 x 0.109, a in [25, 31]: 2.92 Newton per
-    step against 2.16 at 1e-8).
+    and the next iteration's decrement checks it.
 
     At convergence, the step already computed at the accepted point (the Newton step of an
     iteration whose start passes the test, or ``-K0^-1 r`` after a step or chord step) is
     taken as well, if it is in the quadratic regime and admissible
     (:meth:`_last_correction`): a vector update that leaves the solution a step closer to the
-    exact one.  Without it, a start point good enough to pass the test at once was the
-    solution, and with a good predictor such points erred to the same side step after step:
-    on two steps of the reduced cutting specimen at tolerance 1e-8, the squared energy-norm
-    distance from the 1e-14 solution is 9e-13 |E| with it and 2e-9 |E| without; in the
-    reduced cutting run t(15) is 2.6e-6 (linear predictor) and 5.9e-6 (quadratic) relative
-    from the 1e-12 one, against -2.1e-4 and +5.5e-4 without.
+    exact one, so that start points good enough to pass the test at once do not err to the
+    same side step after step.
 
     From the second iteration on, the active set of the step's quadratic model starts from
     the previous iteration's final one (``qp_warm``; off: from the bounds the point sits on),
-    which is right or nearly so near the solution: on the viscous band h 0.125 it saves one
-    factorisation in nine (7.8 -> 6.9 per step), with the same iterates.
+    which is right or nearly so near the solution.  The measurements that chose these
+    constants are in ``docs/numerics.md``.
     """
 
     def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
@@ -477,8 +457,8 @@ class ProjectedNewton:
 
     def _submatrix_inverse(self, mat, mask):
         """Inverse on ``mask`` from the LU factors of the extracted submatrix (``small_systems``:
-        NGSolve's sparse Cholesky on a mask of a few thousand dofs still spends some 25-35 ms
-        on the whole matrix, measured on 55k dofs; the extraction is proportional to the
+        NGSolve's sparse Cholesky on a mask of a few thousand dofs still works on the whole
+        matrix (tens of milliseconds on 55k dofs); the extraction is proportional to the
         submatrix)."""
         n = mat.height
         K = _csr(mat, n)

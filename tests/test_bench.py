@@ -53,7 +53,7 @@ def _bench_module(name):
 @pytest.mark.slow
 def test_bench_cutting_resume_continues_a_shortened_run(tmp_path):
     """``--resume`` takes a run under ``--out`` on from its checkpoint (here one ended at
-    ``--a-stop 12``, taken on to 13) instead of starting it over: the steps already made are
+    ``a_stop = 12``, taken on to 13) instead of starting it over: the steps already made are
     kept as they were, and the report is the whole run's.  A checkpoint of another
     configuration is refused rather than continued."""
     out = tmp_path / "bench"
@@ -119,11 +119,9 @@ def test_scaling_step_figures_and_exponents():
     inside = [{"phase": "propagation", "a": 25.0 + 0.5 * i, "t_wall": 1.0 + 0.1 * i,
                "newton": 2 + i % 2, "t_assembly": 0.4, "t_factorisation": 0.3 + 0.01 * i}
               for i in range(13)]                              # a = 25 ... 31, both ends in
-    f = sc.step_figures(hist + inside, (25.0, 31.0))
-    assert "coupled_factorisations_per_step" not in f          # history without work columns
     for i, r in enumerate(inside):
-        r.update(cuts=int(i == 4), coupled_factorisations=3 + i % 2, coupled_halvings=0,
-                 coupled_short_steps=0, coupled_chords=1)
+        r.update({c: 0 for c in sc.WORK_COLUMNS})
+        r.update(cuts=int(i == 4), coupled_factorisations=3 + i % 2, coupled_chords=1)
     f = sc.step_figures(hist + inside, (25.0, 31.0))
     assert f["coupled_factorisations_per_step"] == pytest.approx(45 / 13)   # seven 3s, six 4s
     assert f["cuts_per_step"] == pytest.approx(1 / 13) and f["coupled_chords_per_step"] == 1
@@ -189,7 +187,7 @@ def test_scaling_steps_quick_runs_and_reuses(tmp_path):
     # a step costs newton_per_step iterations: the mean step's exponent is exactly the sum
     # of theirs (mean = newton/step * time/iteration, and the log-log fit is linear).  The
     # median step's exponent is not checked against them: on these close band sizes (dofs
-    # within a factor 2) the noise of a shared machine moves it by 0.3 or more (CI, stop 25)
+    # within a factor 2) the noise of a shared machine moves it by 0.3 or more (seen in CI)
     p = case["exponents"]
     assert p["t_step_mean_s"] == pytest.approx(p["newton_per_step"] + p["t_per_newton_s"],
                                                abs=1e-9)

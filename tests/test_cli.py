@@ -316,3 +316,17 @@ def test_an_empty_value_unsets_an_optional_key():
     assert cfg.geometry.band_mesh == "free" and cfg.geometry.band_h_across is None
     with pytest.raises(ParameterError, match="material.beta must be a real number"):
         cfgio.changed(preset("cutting"), [cfgio.parse_assignment("material.beta=")])
+
+
+def test_a_changed_physical_constant_derives_the_material_anew():
+    data = preset("cutting", quick=True).to_dict()
+    for k in ("beta", "chi", "tau"):
+        del data["material"][k]
+    data["physical"] = {"mu_eq": 1e5, "mu_neq": 5e5, "G_c": 600.0, "l_f": 4e-4,
+                        "tau_v": 2.0, "tau_d": 20.0}
+    cfg = cfgio.from_mapping(data)
+    assert cfg.material.beta == pytest.approx(5.0)
+    other = cfgio.changed(cfg, [("physical.mu_neq", "1 MPa")])
+    assert other.material.beta == pytest.approx(10.0) and other.material.chi == cfg.material.chi
+    with pytest.raises(ParameterError, match="contradicts"):
+        cfgio.changed(cfg, [("physical.mu_neq", "1 MPa"), ("material.beta", 5.0)])

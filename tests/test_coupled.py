@@ -28,9 +28,8 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     """The quick cutting specimen pre-stretched to 2.2 with the cut inserted (d = 1 on the crack
     segment, Cv = C), then one damage step of dt = 0.05 from d = 0 elsewhere: damage starts at
     the tip (max d 0.03), the active set changes, Newton needs three iterations without
-    chords.  ``tol``: the coupled stopping tolerance (1e-10, the cutting runs' until stop 24:
-    at their 1e-8 since stop 25 this step takes one or two iterations, too few to show what
-    the tests here measure)."""
+    chords.  ``tol``: the coupled stopping tolerance (1e-10: at the cutting runs' 1e-8 this
+    step takes one or two iterations, too few to show what the tests here measure)."""
     # the global solver alone (no local solve first, which would take its iterations)
     p, m, _ = _prestretched(tol, local_radius=0.0)
     c = m._coupled
@@ -82,7 +81,7 @@ def test_chord_steps_save_assemblies_not_accuracy():
 def test_stopping_test_bounds_the_error_in_the_energy_norm():
     """The coupled solve stops when the squared Newton decrement ``r . K^-1 r`` at the iterate is
     below ``tol * max(|E|, 1)``; near the solution that is ``|x - x*|_K^2``.  Four steps solved
-    at tol 1e-8 (the cutting runs' since stop 25) and at 1e-16 (x* to round-off; 1e-10 gives
+    at tol 1e-8 (the cutting runs') and at 1e-16 (x* to round-off; 1e-10 gives
     x* to round-off on this coarse specimen, where Newton converges quadratically): the
     difference in the energy norm of the Hessian at x* is within the bound (measured 0.89 of
     it; the factor 2 covers the higher-order terms of the decrement as an error estimate), and
@@ -342,8 +341,8 @@ def test_failed_fallback_names_the_coupled_failure():
 
 def test_a_fallback_keeps_the_failed_coupled_solves_work():
     """A step whose coupled solve fails and which the alternation then solves keeps the failed
-    solve's work in its history columns (``StepInfo.coupled_work``), local solve included; they
-    were zeros until stop 31.  The second, predicted step of ``_predicted_step`` with a local
+    solve's work in its history columns (``StepInfo.coupled_work``), local solve included.
+    The second, predicted step of ``_predicted_step`` with a local
     solve first and the global one allowed a single iteration without chords (measured: one
     local iteration, one factorisation, then 6 alternations)."""
     p, m, ubar = _prestretched(1e-10, 1.0)

@@ -80,8 +80,7 @@ def test_linear_limit_separates_the_two_sizes():
     assert fit["max_residual"] < 1e-12
     # each three of the four determine the plane: leaving one out changes nothing here
     assert fit["loo_limits"] == pytest.approx([5.5] * 4, abs=1e-10)
-    # the refits do not leave out in turn themselves (a recursion of n! fits: 2 s in every
-    # cutting summary's band note, stop 25)
+    # the refits do not leave out in turn themselves (a recursion of n! fits)
     assert "loo_limits" not in linear_limit(hx, hy, q, leave_one_out=False)
     with pytest.raises(ValueError, match="do not determine"):
         linear_limit([0.25, 0.177, 0.125], [0.25, 0.177, 0.125], [4.6, 4.9, 5.0])

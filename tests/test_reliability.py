@@ -257,8 +257,7 @@ def test_task_manager_sets_ngsolves_thread_count_and_restores_it():
     """``run(threads=1)`` runs without a task manager, and NGSolve's sparse Cholesky then starts
     one of its own with NGSolve's thread count: that count must be 1 for the run (beside busy
     cores a factorisation with more threads waited for them: 28 ms against 0.44 ms for 500
-    dofs, ``bench/threads.py``), the requested count with threads, and what it was after.
-    Until stop 31 a one-thread run left it at the default (all cores)."""
+    dofs, ``bench/threads.py``), the requested count with threads, and what it was after."""
     import ngsolve as ngs
 
     from ngvpf.runner import ngsolve_threads, task_manager

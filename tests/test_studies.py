@@ -22,7 +22,7 @@ def run_script(name, out, *extra, quick=True):
 
 
 #: the smallest setting of each study: one or two cases, the cracks stopped after a short
-#: growth (a_stop 6 on the reduced specimen, whose crack starts at 5, or t_max 4 for the slow
+#: growth (a_stop = 6 on the reduced specimen, whose crack starts at 5, or t_max 4 for the slow
 #: viscous cases, which take t = 69 to get there at tau = 1), the pre-notched stretch ended at
 #: 1.1, the bar stopped at damage onset at the fastest rate; what is checked is that the study
 #: starts, runs its cases through its command and writes its report

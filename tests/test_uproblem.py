@@ -154,13 +154,6 @@ def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
     m.d.vec.FV().NumPy()[free] = 0.45
     m.accept()
     assert np.allclose(m._d_prev2[free], 0.3) and np.allclose(m.d_prev.FV().NumPy()[free], 0.4)
-    # a checkpoint without d_(n-2) (written before the quadratic predictor): the runner takes
-    # rho = 1, and the first extrapolation after the resume is the linear one
-    f = m.field_arrays()
-    del f["d_prev2"]
-    m.set_field_arrays(f)
-    m.predict_damage(0.7, rho=1.0)
-    assert np.allclose(m.d.vec.FV().NumPy()[free], 0.45 + 0.7 * 0.05)
 
 
 def test_p1_jacobians_equal_the_interpolated_ones(square_mesh):

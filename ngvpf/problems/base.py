@@ -45,14 +45,11 @@ class LoadedProblem:
         :data:`PREDICTOR_TAPER` from them, up to :data:`PREDICTOR_HALVINGS` times, keeping
         the rest of the extrapolation; then (or for other discretisations) halved for the
         whole field up to :data:`PREDICTOR_HALVINGS` times until the start is admissible,
-        and dropped otherwise.  (Viscous cutting, structured band 0.125, a = 31 -> 33: every
-        other step inverted an element at the full ``theta``, and the halving of the whole
-        field left the predictor's error within 3 of the tip 2.8 times that of the steps in
-        between; stop 30.)  ``d`` is extrapolated with the full ``theta`` all the same: its
-        bounds keep it admissible, and it is the better start (viscous cutting run,
-        structured band 0.177, a in [25, 31]: 1.92 Newton iterations per step against 2.08
-        with ``d`` at the shortened ``theta``, stop 27).  Returns the smallest ``theta`` used
-        for ``u`` (at any dof)."""
+        and dropped otherwise.  Halving the whole field's extrapolation instead spoils the
+        start everywhere for the sake of a few elements near the tip.  ``d`` is extrapolated
+        with the full ``theta`` all the same: its bounds keep it admissible, and it is the
+        better start (``docs/numerics.md``).  Returns the smallest ``theta`` used for ``u``
+        (at any dof)."""
         m = self.model
         u = m.u.vec
         u.data = m.u_n.vec + (ubar - self.ubar_n) * self.shape.vec
