@@ -142,7 +142,7 @@ def _child(cfg_dict, out, threads, resume, result_queue):
 
 def measure(cfg, out, threads, resume=False):
     """Run ``cfg`` into ``out`` in a process of its own (its peak memory is the run's) and
-    return its summary; ``resume``: continue from ``out/checkpoint.pkl``, which must belong to
+    return its summary; ``resume``: continue from ``out/checkpoint.npz``, which must belong to
     the same configuration up to its time limit and ``a_stop`` (else the run is refused), rather
     than start over."""
     ctx = mp.get_context("spawn")
@@ -304,7 +304,7 @@ def main(argv=None):
                 s, run_dir = results.read_json(found / "summary.json"), found
             else:
                 run_dir = a.out / f"{name}_tau{tau:g}"
-                resume = a.resume and (run_dir / "checkpoint.pkl").exists()
+                resume = a.resume and (run_dir / "checkpoint.npz").exists()
                 if resume:
                     print(f"[{name}] resuming {run_dir} from its checkpoint", flush=True)
                 s = measure(cfg, run_dir, a.threads, resume)

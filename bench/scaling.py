@@ -80,7 +80,7 @@ def measure(band_h, repeat, lambda_pre=2.0, dt=0.01):
     p.set_d_boundary(1.0)
     m.set_viscous_mode("evolve", dt)
     m.prepare_step(dt)
-    c = m.coupled_solver()
+    c = m.coupled.solver()
     form, x = c.form, c.gfx.vec
     form.AssembleLinearization(x)                        # first call: compile and pattern
     mask = c.free.copy()

@@ -8,7 +8,9 @@
     ngvpf study NAME [--quick] [--jobs N]         a study of the paper, with its figures
     ngvpf plot DIR                                the figures of a run, sweep or study
 
-``ngvpf COMMAND --help`` gives every option with its default and unit.
+``ngvpf COMMAND --help`` gives every option with its default and unit.  Exit status: 0 done,
+1 a run failed, 2 bad input or an unusable directory, 3 interrupted (a signal or a STOP file;
+resume it); a second signal kills the process at once (128 + its number, as the shell reports).
 """
 from __future__ import annotations
 
@@ -17,15 +19,28 @@ import os
 import shutil
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
 from . import config as cfgio
 from .params import ParameterError
 from .progress import LOG, console_logging
 
+if TYPE_CHECKING:
+    from .params import BarRun, CuttingRun, PrenotchedRun
+
+#: exit status of a run ended by a signal or a stop file (after a checkpoint)
+EXIT_INTERRUPTED = 3
+
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    pass
+    """Defaults in the help, unless an option has none or its text already says it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default is None:
+            return text
+        return super()._get_help_string(action)
 
 
 def _parser(sub, name, help_, description=None):
@@ -95,7 +110,8 @@ def _run_kw(args) -> dict:
     return kw
 
 
-def load_config(source: str, overrides=(), quick: bool = False):
+def load_config(source: str, overrides=(),
+                quick: bool = False) -> BarRun | CuttingRun | PrenotchedRun:
     """The configuration named on the command line: a TOML or JSON file, a run directory
     (its ``config.json``) or the name of a preset."""
     from .studies import PRESETS, preset
@@ -147,7 +163,7 @@ def compile_check() -> tuple[bool, str]:
 
     import ngsolve as ngs
 
-    from .model import _compiler_on_path
+    from .model.compiling import _compiler_on_path
     _compiler_on_path()
     wrapper = shutil.which("ngscxx")
     if wrapper is None:
@@ -191,10 +207,24 @@ def _default_out(source: str, prefix: str = "") -> Path:
 def cmd_run(args) -> int:
     from .sweep import execute_case
     cfg = load_config(args.config, _overrides(args), args.quick)
+    if args.check:
+        return check_config(cfg)
     out = args.out or _default_out(args.config)
     kw = _run_kw(args)
     s = execute_case(cfg, out, name=Path(out).name, **kw)
     return _finish_run(s, out)
+
+
+def check_config(cfg) -> int:
+    """``ngvpf run --check``: the configuration is valid; build its specimen, spaces and forms
+    (with NGSolve's expression compiler: the check compiles nothing to C++) and report them,
+    without taking a step."""
+    from .runner import case_for
+    case = case_for(cfg.replace(solver=cfg.solver.changed(backend={"compile": "fast"})))
+    dofs = case.problem.model.dofs()
+    print(f"ok: a valid {cfg.kind} run; {case.problem.mesh.ne} elements, {dofs['u']} + "
+          f"{dofs['d']} dofs (u + d), {dofs['cv_points']} quadrature points of Cv")
+    return 0
 
 
 def _finish_run(s: dict, out) -> int:
@@ -205,26 +235,26 @@ def _finish_run(s: dict, out) -> int:
         LOG.info(f"{out}: ok, {s.get('steps')} steps, {s.get('wall_time_s', 0):.0f} s"
                  + ("".join(f"; {k} {s[k]:.5g}" for k in keys if isinstance(s[k], float))))
         return 0
+    if status == "interrupted":
+        LOG.warning(f"{out}: interrupted ({s.get('reason')}); `ngvpf resume {out}` continues it")
+        return EXIT_INTERRUPTED
     LOG.error(f"{out}: {status}: {s.get('reason')}")
     return 1 if status == "failed" else 2
 
 
 def cmd_resume(args) -> int:
-    from .runner import run
+    from .runner import Interrupted, run
     from .stepper import StepFailure
     out = Path(args.dir)
     if not (out / "config.json").exists():
         raise ParameterError(f"{out} holds no run (no config.json)")
     cfg = cfgio.load(out / "config.json", _overrides(args))
-    resume = (out / "checkpoint.pkl").exists()
-    if not resume:
-        LOG.warning(f"{out} holds no checkpoint: starting the run over")
     try:
-        res = run(cfg, out, resume=resume, overwrite=not resume, threads=args.threads,
-                  progress=not args.quiet, name=out.name, checkpoint_every=args.checkpoint_every,
+        res = run(cfg, out, resume=True, threads=args.threads, progress=not args.quiet,
+                  name=out.name, checkpoint_every=args.checkpoint_every,
                   checkpoint_seconds=args.checkpoint_seconds)
         s = res.summary
-    except StepFailure:
+    except (StepFailure, Interrupted):
         from .results import read_json
         s = read_json(out / "summary.json")
     return _finish_run(s, out)
@@ -246,6 +276,10 @@ def cmd_sweep(args) -> int:
     out = args.out or _default_out(args.config, "sweep_")
     LOG.info(f"sweep of {len(configs)} runs over {', '.join(keys)} -> {out}")
     rows = sweep(base, grid, out, **_run_kw(args))
+    if any(r.get("status") == "interrupted" for r in rows):
+        LOG.warning(f"the sweep was interrupted; started again it resumes: ngvpf sweep "
+                    f"{args.config} ... --out {out}")
+        return EXIT_INTERRUPTED
     bad = [r["run"] for r in rows if r.get("status") != "ok"]
     if bad:
         LOG.error(f"{len(bad)} of {len(rows)} runs did not finish ok: {', '.join(bad)}")
@@ -257,10 +291,11 @@ def cmd_study(args) -> int:
     if args.study == "all":
         names = list(STUDIES)
         root = args.out or Path("results")
-        code = 0
         for name in names:
-            code |= _one_study(STUDIES[name], args, Path(root) / name, axes={}, options={})
-        return code
+            code = _one_study(STUDIES[name], args, Path(root) / name, axes={}, options={})
+            if code:
+                return code
+        return 0
     study = STUDIES[args.study]
     axes = {a.name: getattr(args, a.name) for a in study.axes}
     opts = {k: v for k, v in vars(args).items() if k in getattr(args, "_study_options", ())}
@@ -282,6 +317,11 @@ def _one_study(study, args, out, axes, options) -> int:
                   options=options, **kw)
     if study.single:
         return _finish_run(s, out)
+    if s.get("interrupted"):
+        LOG.warning(f"{study.name}: interrupted ({len(s['interrupted'])} cases not finished); "
+                    f"the report in {out} has the finished ones; started again the study "
+                    f"resumes")
+        return EXIT_INTERRUPTED
     LOG.info(f"{study.name}: report in {out}")
     return 0
 
@@ -337,6 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--quick", action="store_true", help="with a preset name: its reduced form")
     q.add_argument("--out", type=Path, default=None,
                    help="results directory (default: results/<name of CONFIG>)")
+    q.add_argument("--check", action="store_true",
+                   help="check the configuration and build its specimen and spaces; run "
+                        "nothing")
     _run_options(q)
     q.set_defaults(func=cmd_run)
 
@@ -412,6 +455,7 @@ def main(argv=None) -> int:
     """The ``ngvpf`` command; returns its exit status (0 ok, 1 a run failed, 2 bad input)."""
     args = build_parser().parse_args(argv)
     console_logging(quiet=getattr(args, "quiet", False))
+    from .results import WriteError
     from .runner import OutputDirError
     from .sweep import SweepError
     from .units import UnitError
@@ -419,6 +463,9 @@ def main(argv=None) -> int:
         return args.func(args)
     except (ParameterError, OutputDirError, UnitError, SweepError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except WriteError as err:
+        print(f"error: {err.strerror}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -27,10 +27,13 @@ import textwrap
 import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from . import units
 from .params import RUNS, ParameterError, Physical, field_docs, run_from_dict
+
+if TYPE_CHECKING:
+    from .params import BarRun, CuttingRun, PrenotchedRun
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,7 +147,7 @@ def set_key(data: dict, key: str, value) -> dict:
     return out
 
 
-def get_key(data: Mapping, key: str):
+def get_key(data: Mapping, key: str) -> Any:
     for part in key.split("."):
         data = data[part]
     return data
@@ -175,7 +178,8 @@ def read_file(path: Path) -> dict:
     return data
 
 
-def from_mapping(data: Mapping, overrides: Iterable[tuple[str, Any]] = ()):
+def from_mapping(data: Mapping, overrides: Iterable[tuple[str, Any]] = ()
+                 ) -> BarRun | CuttingRun | PrenotchedRun:
     """The run configuration of ``data`` (a TOML/JSON mapping) with ``overrides``
     (``(dotted key, value)``), physical units converted; validated."""
     if not isinstance(data, Mapping):
@@ -185,7 +189,7 @@ def from_mapping(data: Mapping, overrides: Iterable[tuple[str, Any]] = ()):
     for key, value in overrides:
         if key == "kind":
             kind = value
-    if kind not in RUNS:
+    if not isinstance(kind, str) or kind not in RUNS:
         raise ParameterError(f"kind = {kind!r} is not one of {sorted(RUNS)}", "kind")
     run_cls = RUNS[kind]
     data = dict(data)
@@ -205,7 +209,11 @@ def convert_units(run_cls, data: dict) -> dict:
         conv = {}
         for k, v in phys.items():
             dim = Physical.UNITS.get(k)
-            conv[k] = units.to_si(v, dim, f"physical.{k}") if isinstance(v, str) and dim else v
+            try:
+                conv[k] = (units.to_si(v, dim, f"physical.{k}")
+                           if isinstance(v, str) and dim and v not in ("inf", "-inf") else v)
+            except units.UnitError as err:
+                raise ParameterError(str(err), f"physical.{k}") from None
         data = {**data, "physical": conv}
         scales = Physical.from_dict(conv)
         mat = data.get("material", {})
@@ -245,7 +253,8 @@ def _to_model(text: str, dim: str, key: str, scales: Physical | None) -> float:
         raise ParameterError(str(err), key) from None
 
 
-def load(path: Path, overrides: Iterable[tuple[str, Any]] = ()):
+def load(path: Path,
+         overrides: Iterable[tuple[str, Any]] = ()) -> BarRun | CuttingRun | PrenotchedRun:
     """The run configuration of a TOML or JSON file (or a run directory) with ``overrides``;
     an error of the file names the file."""
     data = read_file(path)
@@ -256,7 +265,7 @@ def load(path: Path, overrides: Iterable[tuple[str, Any]] = ()):
     return changed(cfg, overrides)
 
 
-def changed(config, overrides: Iterable[tuple[str, Any]]):
+def changed(config, overrides: Iterable[tuple[str, Any]]) -> BarRun | CuttingRun | PrenotchedRun:
     """``config`` with ``overrides`` (``(dotted key, value)``), validated again.  A change of a
     physical constant derives the material's ``beta, chi, tau`` anew (unless the overrides set
     them too)."""

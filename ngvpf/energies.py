@@ -1,4 +1,4 @@
-"""Energy densities of the model as pure functions (MODEL.md sections 2-4).
+"""Energy densities of the model as pure functions (docs/model.md sections 2-4).
 
 Every function takes its arguments explicitly and returns an expression built with ``+ - * /``
 and ``**``: an NGSolve CoefficientFunction when the arguments are CoefficientFunctions or
@@ -10,17 +10,22 @@ Notation (dimensionless): ``C`` and ``Cv`` are :class:`~ngvpf.kinematics.Sym3` t
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .kinematics import Sym3
 
+if TYPE_CHECKING:
+    import ngsolve as ngs
 
-def psi_eq(C: Sym3):
+
+def psi_eq(C: Sym3) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""Equilibrium neo-Hookean energy, ``psi_eq = 1/2 (C : I - 3)``."""
     return 0.5 * (C.trace() - 3.0)
 
 
-def psi_neq(C: Sym3, Cv: Sym3, beta):
+def psi_neq(C: Sym3, Cv: Sym3, beta) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""Non-equilibrium energy, ``psi_neq = beta/2 (C : Cv^-1 - 3)``."""
     return 0.5 * beta * (C.inner_inv(Cv) - 3.0)
 
@@ -34,7 +39,7 @@ def viscous_update(Cv_n: Sym3, C: Sym3, h) -> Sym3:
 
         psi_neq(C, Cv) + beta/(2h) (Cv_n : Cv^-1 - 3)
 
-    whose second term is ``dt * phi_v`` of MODEL.md section 3 to leading order in
+    whose second term is ``dt * phi_v`` of docs/model.md section 3 to leading order in
     ``Cv - Cv_n`` (``phi_v = beta tau/4 (Cv^-1 Cv_dot Cv^-1) : Cv_dot``).  It is a normalised
     backward-Euler step of ``Cv_dot = (1/tau) (C - 1/3 (C : Cv^-1) Cv)``: first order, stable
     for every ``h >= 0`` (a positive combination of SPD tensors stays SPD), ``det Cv = 1`` to
@@ -44,8 +49,8 @@ def viscous_update(Cv_n: Sym3, C: Sym3, h) -> Sym3:
     return M.scale(M.det() ** (-1.0 / 3.0))
 
 
-def viscous_rate(C: Sym3, Cv: Sym3, tau):
-    r"""The viscous flow rule (MODEL.md section 3),
+def viscous_rate(C: Sym3, Cv: Sym3, tau) -> Sym3:
+    r"""The viscous flow rule (docs/model.md section 3),
 
         Cv_dot = (1/tau) (C - 1/3 (C : Cv^-1) Cv),
 
@@ -58,7 +63,8 @@ def viscous_rate(C: Sym3, Cv: Sym3, tau):
     return (C + Cv.scale(-C.inner_inv(Cv) / 3.0)).scale(1.0 / tau)
 
 
-def bdf2_viscous_base(Cv_n: Sym3, Cv_prev: Sym3, h, alpha, c_n, c_prev):
+def bdf2_viscous_base(Cv_n: Sym3, Cv_prev: Sym3, h, alpha, c_n,
+                      c_prev) -> tuple[Sym3, np.ndarray, np.ndarray]:
     r"""Base tensor and step ratio of a BDF2 viscous step.
 
     With the BDF2 rate ``Cv_dot ~ (alpha/dt)(Cv - B)``, ``B = c_n Cv_n + c_prev Cv_n-1``, the
@@ -75,7 +81,8 @@ def bdf2_viscous_base(Cv_n: Sym3, Cv_prev: Sym3, h, alpha, c_n, c_prev):
     return B.scale(1.0 / b), h / (alpha * b), ok
 
 
-def psi_neq_incremental(C: Sym3, Cv_n: Sym3, beta, h):
+def psi_neq_incremental(C: Sym3, Cv_n: Sym3, beta,
+                        h) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""Non-equilibrium energy with the viscous strain condensed out over one step.
 
     ``min over unimodular Cv of [psi_neq(C, Cv) + beta/(2h) (Cv_n : Cv^-1 - 3)]``, attained at
@@ -101,7 +108,7 @@ def psi_neq_incremental(C: Sym3, Cv_n: Sym3, beta, h):
     return 1.5 * beta * num / ((1.0 + h) ** 2 * (y * y + y + 1.0))
 
 
-def degradation(d, residual=0.0):
+def degradation(d, residual=0.0) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""Degradation ``g(d) = (1 - k) (1 - d)^2 + k`` with the residual stiffness ``k``.
 
     ``g(0) = 1`` exactly (the sound material has its nominal moduli), ``g(1) = k`` keeps fully
@@ -113,7 +120,7 @@ def degradation(d, residual=0.0):
     return (1.0 - residual) * (1.0 - d) * (1.0 - d) + residual
 
 
-def fracture_energy_density(d, grad_d_sq, chi):
+def fracture_energy_density(d, grad_d_sq, chi) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""AT1 fracture energy ``w(d) = chi (3/2 d + 3/32 |grad d|^2)`` (internal length 1/4).
 
     ``grad_d_sq`` is ``|grad d|^2``.  The optimal 1D profile is ``d = (1 - 2|x|)^2`` on
@@ -122,7 +129,7 @@ def fracture_energy_density(d, grad_d_sq, chi):
     return chi * (1.5 * d + (3.0 / 32.0) * grad_d_sq)
 
 
-def damage_viscous_increment(d, d_n, chi, dt):
+def damage_viscous_increment(d, d_n, chi, dt) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""Damage-viscosity term of the incremental energy, ``3 chi/(4 dt) (d - d_n)^2``.
 
     It is ``dt`` times the potential ``3 chi/4 ddot^2`` with ``ddot = (d - d_n)/dt``; the
@@ -131,7 +138,8 @@ def damage_viscous_increment(d, d_n, chi, dt):
     return (0.75 * chi / dt) * (d - d_n) * (d - d_n)
 
 
-def viscous_dissipation_rate(Cv: Sym3, Cv_dot: Sym3, beta, tau, g=1.0):
+def viscous_dissipation_rate(Cv: Sym3, Cv_dot: Sym3, beta, tau,
+                             g=1.0) -> ngs.CoefficientFunction | np.ndarray | float:
     r"""``P_v`` density, ``tau beta/2 g(d) (Cv^-1 Cv_dot) : (Cv_dot Cv^-1)`` (eq. 26).
 
     For block-diagonal tensors ``(A^-1 B) : (B A^-1) = tr(A^-1 B A^-1 B)``.

@@ -103,17 +103,17 @@ class SplitEnergyForm:
         self._e0 = 0.0
 
     @property
-    def mat(self):
+    def mat(self) -> ngs.BaseMatrix:
         return self.nonlinear.mat
 
     def Energy(self, x) -> float:
         return self.nonlinear.Energy(x) + self.quadratic_energy(x)
 
-    def Apply(self, x, r):
+    def Apply(self, x, r) -> None:
         self.nonlinear.Apply(x, r)
         self.add_quadratic_gradient(x, r)
 
-    def AssembleLinearization(self, x):
+    def AssembleLinearization(self, x) -> None:
         self.nonlinear.AssembleLinearization(x)
         self.add_quadratic_hessian(x, self.nonlinear.mat)
 
@@ -126,7 +126,7 @@ class SplitEnergyForm:
         self._r.data = self.quadratic.mat * s
         return self._e0 + ngs.InnerProduct(self._r0, s) + 0.5 * ngs.InnerProduct(s, self._r)
 
-    def add_quadratic_gradient(self, x, r):
+    def add_quadratic_gradient(self, x, r) -> None:
         """``r += r_q(x)``."""
         if self._r is None:
             self._r = x.CreateVector()
@@ -138,7 +138,7 @@ class SplitEnergyForm:
         r.data += self._r0
         r.data += self.quadratic.mat * s
 
-    def add_quadratic_hessian(self, x, mat):
+    def add_quadratic_hessian(self, x, mat) -> None:
         """``mat += K_q`` (entrywise: ``mat`` must have the quadratic form's pattern)."""
         self._quadratic_hessian(x)
         if not any(m is mat for m in self._checked):
@@ -297,10 +297,10 @@ class PatchForm:
         self._graph_built = False
 
     @property
-    def mat(self):
+    def mat(self) -> ngs.BaseMatrix:
         return self.nonlinear.mat
 
-    def select(self, elements: np.ndarray, x):
+    def select(self, elements: np.ndarray, x) -> None:
         """Integrate the nonlinear part over the elements ``elements`` (indices) from now on;
         ``x`` is a vector of the space (for the first, full assembly)."""
         if not self._graph_built:
@@ -314,11 +314,11 @@ class PatchForm:
     def Energy(self, x) -> float:
         return self.nonlinear.Energy(x) + self.split.quadratic_energy(x)
 
-    def Apply(self, x, r):
+    def Apply(self, x, r) -> None:
         self.nonlinear.Apply(x, r)
         self.split.add_quadratic_gradient(x, r)
 
-    def AssembleLinearization(self, x):
+    def AssembleLinearization(self, x) -> None:
         if not self._graph_built:
             raise RuntimeError("PatchForm: select() a patch before the first assembly")
         self.nonlinear.AssembleLinearization(x)

@@ -191,7 +191,7 @@ def _cells(length: float, h: float) -> int:
     return max(1, int(np.ceil(length / h - 1e-9)))
 
 
-def structured_band_nodes(geom):
+def structured_band_nodes(geom) -> tuple[np.ndarray, np.ndarray]:
     """Column and row coordinates of the structured band of a membrane.
 
     Columns: ``half_width - band_width .. half_width`` in ``ceil(band_width/h_x)`` equal

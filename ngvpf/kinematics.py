@@ -7,7 +7,7 @@ symmetric 3x3 tensors of the block-diagonal form
          [t12, t22, 0  ],
          [0,   0,   t33]]
 
-* bar (uniaxial stress, incompressible, MODEL.md section 2):
+* bar (uniaxial stress, incompressible, docs/model.md section 2):
   ``C = diag(l^2, 1/l, 1/l)``, ``Cv = diag(a, a^-1/2, a^-1/2)``;
 * membrane (plane stress, incompressible): ``C = diag(C2, c3)`` with ``C2 = F^T F`` and
   ``c3 = 1/det C2``; ``Cv = diag(Cv2, cv3)``, ``cv3 = 1/det Cv2``.
@@ -59,15 +59,15 @@ class Sym3:
     t33: Any
 
     # -- invariants ----------------------------------------------------------------------
-    def trace(self):
+    def trace(self) -> ngs.CoefficientFunction | np.ndarray | float:
         """``T : I = t11 + t22 + t33``."""
         return _add(self.t11, self.t22, self.t33)
 
-    def det2(self):
+    def det2(self) -> ngs.CoefficientFunction | np.ndarray | float:
         """Determinant of the in-plane block, ``t11 t22 - t12^2``."""
         return _add(_mul(self.t11, self.t22), -1.0 * _mul(self.t12, self.t12))
 
-    def det(self):
+    def det(self) -> ngs.CoefficientFunction | np.ndarray | float:
         """``det T = (t11 t22 - t12^2) t33``."""
         return self.det2() * self.t33
 
@@ -77,12 +77,12 @@ class Sym3:
         t12 = 0.0 if _is_zero(self.t12) else -1.0 * self.t12 / d2
         return Sym3(self.t22 / d2, t12, self.t11 / d2, 1.0 / self.t33)
 
-    def inner(self, other: Sym3):
+    def inner(self, other: Sym3) -> ngs.CoefficientFunction | np.ndarray | float:
         """``T : S = t11 s11 + 2 t12 s12 + t22 s22 + t33 s33``."""
         return _add(_mul(self.t11, other.t11), 2.0 * _mul(self.t12, other.t12),
                     _mul(self.t22, other.t22), _mul(self.t33, other.t33))
 
-    def inner_inv(self, other: Sym3):
+    def inner_inv(self, other: Sym3) -> ngs.CoefficientFunction | np.ndarray | float:
         """``T : S^-1``."""
         return self.inner(other.inv())
 
@@ -148,7 +148,7 @@ class BarKinematics:
 
 
 class MembraneKinematics:
-    """Plane stress in an incompressible membrane (MODEL.md section 2).
+    """Plane stress in an incompressible membrane (docs/model.md section 2).
 
     ``F = I + grad u`` (2x2), ``C2 = F^T F``, ``c3 = 1/det C2``; the viscous strain stores its
     in-plane block ``Cv2`` (3 components) and ``cv3 = 1/det Cv2``.

@@ -19,7 +19,7 @@ The residual vanishes as ``dt -> 0``; its size measures the time-discretisation 
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 
 @dataclass
@@ -33,14 +33,14 @@ class Ledger:
     E: float = 0.0
     Ef: float = 0.0
 
-    def start(self, E: float, Ef: float):
+    def start(self, E: float, Ef: float) -> None:
         """(Re)start the books at the current state."""
         self.W_ext = self.D_v = self.D_d = self.D_snap = 0.0
         self.E0 = self.E = E
         self.Ef0 = self.Ef = Ef
 
     def book(self, E: float, Ef: float, D_v: float, D_d: float, dW: float,
-             D_snap: float = 0.0):
+             D_snap: float = 0.0) -> None:
         self.E, self.Ef = E, Ef
         self.D_v += D_v
         self.D_d += D_d
@@ -61,4 +61,10 @@ class Ledger:
                 "W_frac": self.Ef - self.Ef0, "balance": self.residual}
 
     def state(self) -> dict:
+        """The books as a plain dict (checkpoints)."""
         return asdict(self)
+
+    def restore(self, state: dict) -> None:
+        """Reset the books to a dict written by :meth:`state`."""
+        for f in fields(self):
+            setattr(self, f.name, float(state[f.name]))

@@ -1,5 +1,5 @@
 """Measurements on crack histories: the tip on the symmetry edge, the three phases of the
-crack speed (Fig. 6), the steady speed and the tearing energy (MODEL.md section 6).
+crack speed (Fig. 6), the steady speed and the tearing energy (docs/model.md section 6).
 
 Pure numpy on arrays; nothing here knows about meshes or files.
 """
@@ -31,7 +31,7 @@ def _time_at_length(t, a, lengths):
     return np.interp(lengths, a[keep], t[keep])
 
 
-def resample_by_length(t, a, spacing: float = 1.0):
+def resample_by_length(t, a, spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Times at which the (non-decreasing) crack length ``a(t)`` passes a uniform grid of
     lengths with the given ``spacing``: returns ``(a_grid, t_grid)``."""
     t = np.asarray(t, float)
@@ -40,7 +40,7 @@ def resample_by_length(t, a, spacing: float = 1.0):
     return grid, _time_at_length(t, a, grid)
 
 
-def local_speed(a_grid, t_grid, half_window: int = 3):
+def local_speed(a_grid, t_grid, half_window: int = 3) -> np.ndarray:
     """Speed on the length grid, centred differences over ``2 half_window`` grid intervals."""
     n = len(a_grid)
     v = np.full(n, np.nan)
@@ -52,7 +52,7 @@ def local_speed(a_grid, t_grid, half_window: int = 3):
 
 
 def steady_window(t, a, tol: float = 0.03, spacing: float = 1.0, half_window: int = 3,
-                  min_length: float = 5.0):
+                  min_length: float = 5.0) -> dict | None:
     """The constant-speed phase of a crack history (Fig. 6), found automatically.
 
     The local speed ``v(a)`` (see :func:`local_speed`) is scanned for the longest range of

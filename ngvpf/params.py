@@ -177,7 +177,7 @@ class _Params:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], section: str | None = None):
+    def from_dict(cls, data: Mapping[str, Any], section: str | None = None) -> typing.Self:
         """The dataclass of ``data``; ``section`` (default ``SECTION``) prefixes the keys that
         error messages name."""
         sec = cls.SECTION if section is None else section
@@ -1213,12 +1213,28 @@ def describes(stored: Mapping[str, Any], config, free=()) -> bool:
     return canon(old) == canon(config)
 
 
-def run_from_dict(data: Mapping[str, Any]):
+def run_from_dict(data: Mapping[str, Any]) -> BarRun | CuttingRun | PrenotchedRun:
     """The run configuration described by ``data`` (its ``kind`` selects the class)."""
     if not isinstance(data, Mapping):
         raise ParameterError(f"a run configuration is a table, got {type(data).__name__}")
     kind = data.get("kind")
-    if kind not in RUNS:
+    if not isinstance(kind, str) or kind not in RUNS:
         raise ParameterError(f"kind = {kind!r} is not one of {sorted(RUNS)}"
                              + (suggest(kind, RUNS) if isinstance(kind, str) else ""), "kind")
     return RUNS[kind].from_dict(data, "")
+
+
+def config_diff(old: Mapping[str, Any], new: Mapping[str, Any], free=(), prefix: str = "",
+                limit: int = 5) -> list[str]:
+    """The keys in which two configuration dicts differ, as ``"key: old -> new"`` (at most
+    ``limit`` of them), up to the fields ``free`` (``(section, field)`` pairs)."""
+    free_keys = {f"{s}.{k}" for s, k in free}
+    out = []
+    for k in sorted(set(old) | set(new)):
+        key = f"{prefix}{k}"
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += config_diff(a, b, free, f"{key}.", limit)
+        elif a != b and key not in free_keys:
+            out.append(f"{key}: {a!r} -> {b!r}")
+    return out[:limit]

@@ -8,7 +8,7 @@ sweeps more nodes per step at the same crack advance, and the global Newton iter
 takes to settle grow with them (``docs/numerics.md``).  A minimisation over the
 patch's interior dofs first, with the others fixed at the start point, settles the tip at the
 cost of the patch; the global iterations that follow correct the smooth rest
-(:meth:`ngvpf.model.PhaseFieldModel.solve_coupled`).
+(:class:`ngvpf.model.schemes.CoupledScheme`).
 """
 from __future__ import annotations
 

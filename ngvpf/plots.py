@@ -31,7 +31,7 @@ def _done(fig: Figure, path) -> Figure:
     return fig if path is None else save(fig, path)
 
 
-def bar_relaxation(curves: dict, fits: dict, path=None):
+def bar_relaxation(curves: dict, fits: dict, path=None) -> Figure:
     """Fig. 4: (a) stretch and (b) nominal stress vs t/tau_v for each held level, with the
     exponential fit of the start dashed.  ``curves[level] = (t, stretch, stress)``;
     ``fits[level] = (t0, P_inf, A, tau_a)``."""
@@ -50,7 +50,8 @@ def bar_relaxation(curves: dict, fits: dict, path=None):
     return _done(fig, path)
 
 
-def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: dict, path=None):
+def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: dict,
+                path=None) -> Figure:
     """Fig. 5: (a) nominal stress vs stretch per rate with the soft (mu_eq) and hard
     (mu_eq + mu_neq) elastic limits dashed, inset: damage profiles at rupture vs the AT1
     profile; (b) stretch and stress at damage onset vs rate.
@@ -94,7 +95,7 @@ def bar_rupture(curves: dict, onset: dict, profiles: dict, beta: float, limits: 
     return _done(fig, path)
 
 
-def crack_speed(t, a, summary: dict, path=None):
+def crack_speed(t, a, summary: dict, path=None) -> Figure:
     """Fig. 6: crack speed vs crack length with the three phases (acceleration, steady,
     final) shaded, and a(t)."""
     from .measure import local_speed, resample_by_length
@@ -138,7 +139,8 @@ def _tip_window(data: dict, a: float, half_width: float, crop):
 
 
 def membrane_fields(data: dict, a: float, half_width: float, path=None, title: str = "",
-                    names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"), crop=(10.0, 25.0)):
+                    names=("d", "udot", "P_eq", "P_neq", "psi_neq_hat"),
+                    crop=(10.0, 25.0)) -> Figure:
     """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
     (the paper shows 10 x 25), the tip at 60 % of the height.  A field that is zero to
     round-off (``P_neq`` and ``psi_neq`` of an elastic run, about 1e-13) carries no
@@ -170,7 +172,7 @@ def _by(rows, key):
     return out
 
 
-def speed_vs_tau(rows, path=None):
+def speed_vs_tau(rows, path=None) -> Figure:
     """Fig. 7: steady crack speed vs tau for each beta (the elastic tau = 0 value dashed)."""
     fig, ax = _subplots(figsize=(5.5, 4))
     el = [r for r in rows if r["tau"] == 0 and r["steady_speed"] is not None]
@@ -186,7 +188,7 @@ def speed_vs_tau(rows, path=None):
     return _done(fig, path)
 
 
-def tearing_vs_tau(rows, path=None):
+def tearing_vs_tau(rows, path=None) -> Figure:
     """Fig. 12: (a) Gamma, Gamma_v, Gamma_f vs tau per beta; (b) Gamma_v and Gamma_f vs speed."""
     fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4))
     ok = [r for r in rows if r["steady_speed"] is not None and r["tearing_energy"] is not None]
@@ -212,7 +214,7 @@ def tearing_vs_tau(rows, path=None):
     return _done(fig, path)
 
 
-def speed_vs_prestretch(rows, path=None):
+def speed_vs_prestretch(rows, path=None) -> Figure:
     """Fig. 13: steady crack speed vs (a) lambda_pre and (b) tearing energy, per (beta, tau)."""
     fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4))
     groups = _by(rows, "beta_tau") if rows and "beta_tau" in rows[0] else {}
@@ -241,7 +243,7 @@ def speed_vs_prestretch(rows, path=None):
     return _done(fig, path)
 
 
-def tearing_vs_prestretch(rows, path=None):
+def tearing_vs_prestretch(rows, path=None) -> Figure:
     """Fig. 15: Gamma, Gamma_v, Gamma_f vs lambda_pre with eq. (25) as asterisks."""
     fig, ax = _subplots(figsize=(6, 4))
     groups = {}
@@ -272,7 +274,7 @@ def tearing_vs_prestretch(rows, path=None):
     return _done(fig, path)
 
 
-def field_panels(panels, names, half_width, path=None, crop=(10.0, 25.0)):
+def field_panels(panels, names, half_width, path=None, crop=(10.0, 25.0)) -> Figure:
     """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip."""
     n = len(panels)
     fig, axes = _subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
@@ -291,7 +293,7 @@ def field_panels(panels, names, half_width, path=None, crop=(10.0, 25.0)):
     return _done(fig, path)
 
 
-def prenotched_curves(curves: dict, rows, tau, path=None):
+def prenotched_curves(curves: dict, rows, tau, path=None) -> Figure:
     """Figs. 17 / 18a: nominal stress vs stretch per rate; onset (star) and peak (circle)."""
     fig, ax = _subplots(figsize=(6, 4.5))
     by_rate = sorted(rows, key=lambda r: r["lambdadot"])
@@ -306,7 +308,7 @@ def prenotched_curves(curves: dict, rows, tau, path=None):
     return _done(fig, path)
 
 
-def prenotched_powers(rows, regimes, path=None):
+def prenotched_powers(rows, regimes, path=None) -> Figure:
     """Fig. 18b: elastic power, viscous and fracture dissipation rates normalised by the
     external power, at onset (filled) and at the peak (open), vs the stretch rate."""
     fig, ax = _subplots(figsize=(6, 4))
@@ -328,7 +330,7 @@ def prenotched_powers(rows, regimes, path=None):
     return _done(fig, path)
 
 
-def prenotched_profiles(profiles: dict, path=None):
+def prenotched_profiles(profiles: dict, path=None) -> Figure:
     """Fig. 19: P, P_eq, P_neq (e1 x e1) along the symmetry edge ahead of the tip at the peak."""
     fig, ax = _subplots(figsize=(6, 4))
     for (rate, pr), c in zip(sorted(profiles.items()), ("C0", "C1", "C2", "C3")):
@@ -341,7 +343,7 @@ def prenotched_profiles(profiles: dict, path=None):
     return _done(fig, path)
 
 
-def scaling(rows, slopes: dict, path=None):
+def scaling(rows, slopes: dict, path=None) -> Figure:
     """Time per coupled Newton iteration (and its parts) against dofs, log-log (bench)."""
     n = np.array([r["dofs"] for r in rows], dtype=float)
     fig, ax = _subplots(figsize=(5.5, 4))
@@ -355,7 +357,7 @@ def scaling(rows, slopes: dict, path=None):
     return _done(fig, path)
 
 
-def scaling_steps(cases: dict, path=None):
+def scaling_steps(cases: dict, path=None) -> Figure:
     """Wall time per propagation step and per Newton iteration against dofs, log-log, one
     colour per case, with the fitted exponents and a dofs^1.2 line from each case's coarsest
     band (bench, ``--steps``).  ``cases[name] = {"tau", "rows", "exponents"}``."""

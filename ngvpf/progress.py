@@ -13,12 +13,16 @@ import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
 
 LOG = logging.getLogger("ngvpf")
 
 
 @contextmanager
-def log_to_file(path: Path | None):
+def log_to_file(path: Path | None) -> Iterator[None]:
     """Copy the ``ngvpf`` log (INFO and above) into ``path`` for the duration."""
     if path is None:
         yield

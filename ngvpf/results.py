@@ -5,10 +5,11 @@ Layout::
     DIR/config.json        parameters of the run (written before the first step)
     DIR/history.csv        one row per accepted step, appended and flushed step by step
     DIR/summary.json       measured quantities and the run status (ok | failed)
-    DIR/checkpoint.pkl     state to resume from (mesh, fields, Cv, time, counters, history)
+    DIR/checkpoint.npz     state to resume from (ngvpf.checkpoint: mesh, fields, Cv, time,
+                           counters, history; data only)
     DIR/*.csv, *.png, ...  study outputs
 
-JSON, pickles and figures go to a temporary file in the same directory and are renamed over
+JSON, checkpoints and figures go to a temporary file in the same directory and are renamed over
 the target (``os.replace`` is atomic on POSIX).  The history is appended line by line; on
 resume it is cut back to the steps held by the checkpoint.
 """
@@ -19,7 +20,6 @@ import io
 import json
 import math
 import os
-import pickle
 import tempfile
 from pathlib import Path
 
@@ -42,27 +42,39 @@ def _jsonable(v):
     return v
 
 
-def atomic_write_bytes(path: Path, data: bytes):
+class WriteError(OSError):
+    """A results file could not be written (a read-only or full disk); the file it would have
+    replaced is left as it was."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path`` and rename it over ``path``; on
+    failure the old ``path`` is intact and :class:`WriteError` names the file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as err:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        raise WriteError(err.errno, f"cannot write {path}: {err.strerror or err}") from err
     except BaseException:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         raise
 
 
-def atomic_write_text(path: Path, text: str):
+def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def write_json(path: Path, data: dict):
+def write_json(path: Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
@@ -71,7 +83,7 @@ def read_json(path: Path) -> dict:
         return json.load(f)
 
 
-def write_csv(path: Path, rows: list[dict], columns: list[str] | None = None):
+def write_csv(path: Path, rows: list[dict], columns: list[str] | None = None) -> None:
     """Write rows (dicts) as CSV atomically."""
     columns = columns or (list(rows[0].keys()) if rows else [])
     buf = io.StringIO()
@@ -82,7 +94,7 @@ def write_csv(path: Path, rows: list[dict], columns: list[str] | None = None):
     atomic_write_text(path, buf.getvalue())
 
 
-def write_columns(path: Path, **cols):
+def write_columns(path: Path, **cols) -> None:
     """Write equally long arrays as CSV columns."""
     names = list(cols)
     n = len(next(iter(cols.values()))) if cols else 0
@@ -115,7 +127,7 @@ def read_csv(path: Path) -> list[dict]:
     return out
 
 
-def save_figure(fig, path: Path, dpi=150):
+def save_figure(fig, path: Path, dpi=150) -> None:
     """Save a matplotlib figure atomically."""
     buf = io.BytesIO()
     fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", dpi=dpi,
@@ -148,15 +160,19 @@ class HistoryWriter:
             self._f.write(",".join(self.columns) + "\n")
             self._f.flush()
 
-    def append(self, row: dict):
+    def append(self, row: dict) -> None:
         if self._f is None:
             self._open(row)
         buf = io.StringIO()
         csv.DictWriter(buf, self.columns, extrasaction="ignore", lineterminator="\n").writerow(
             {k: _fmt(row.get(k, "")) for k in self.columns})
-        self._f.write(buf.getvalue())
-        self._f.flush()
-        os.fsync(self._f.fileno())
+        try:
+            self._f.write(buf.getvalue())
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        except OSError as err:
+            raise WriteError(err.errno, f"cannot write {self.path}: {err.strerror or err}") \
+                from err
 
     def _widen(self, added: list[str]):
         """A history continued by a newer version (resume) with columns its header lacks:
@@ -172,12 +188,12 @@ class HistoryWriter:
             w.writerow(r + [""] * (len(self.columns) - len(r)))
         atomic_write_text(self.path, buf.getvalue())
 
-    def close(self):
+    def close(self) -> None:
         if self._f is not None:
             self._f.close()
             self._f = None
 
-    def truncate_to(self, n_rows: int):
+    def truncate_to(self, n_rows: int) -> None:
         """Keep the header and the first ``n_rows`` data rows (resume after a crash)."""
         if not self.path.exists():
             return
@@ -187,12 +203,3 @@ class HistoryWriter:
         if keep and not keep[-1].endswith("\n"):
             keep = keep[:-1]
         atomic_write_text(self.path, "".join(keep))
-
-
-def save_pickle(path: Path, obj):
-    atomic_write_bytes(path, pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
-
-
-def load_pickle(path: Path):
-    with open(path, "rb") as f:
-        return pickle.load(f)

@@ -6,13 +6,19 @@ checkpoints periodically and at the end, and finishes with ``summary.json`` (sta
 when a step cannot be completed, with the last good state as checkpoint and ``summary.json``
 with status ``failed`` and the reason (and re-raises the error).
 
-``run(config, out, resume=True)`` continues from ``out/checkpoint.pkl`` as if the run had not
-stopped, also with a later time limit ``t_max``, crack length ``a_stop`` or other output
-settings (:data:`~ngvpf.params.RESUME_FREE`).  An output directory that holds a different run
-is refused unless ``overwrite``.  Field snapshots go to ``out/fields/`` (:mod:`ngvpf.output`),
-the log to ``out/run.log``; the summary records where the numbers came from (ngvpf, NGSolve
-and Python versions, git revision, command line) and, for a run with physical constants, the
-results in SI units.
+``run(config, out, resume=True)`` continues from ``out/checkpoint.npz`` (:mod:`ngvpf.checkpoint`)
+as if the run had not stopped, also with a later time limit ``t_max``, crack length ``a_stop``
+or other output settings (:data:`~ngvpf.params.RESUME_FREE`); without a checkpoint it starts
+the run over and says so.  An output directory that holds a different run is refused unless
+``overwrite``.
+
+SIGTERM and SIGINT (or a file ``out/STOP``) end a run cleanly: after the current step it
+writes a checkpoint and a summary with status ``interrupted`` and the reason, and
+:func:`run` raises :class:`Interrupted`; a second signal stops the process at once.
+
+Field snapshots go to ``out/fields/`` (:mod:`ngvpf.output`), the log to ``out/run.log``;
+the summary records where the numbers came from (ngvpf, NGSolve and Python versions, git
+revision, command line) and, for a run with physical constants, the results in SI units.
 """
 from __future__ import annotations
 
@@ -20,21 +26,30 @@ import contextlib
 import os
 import platform
 import resource
+import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import ngsolve as ngs
 import numpy as np
 
-from . import results
+from . import checkpoint, results
 from .config import summary_physical
 from .output import FieldOutput
-from .params import RESUME_FREE, ParameterError, describes
+from .params import RESUME_FREE, ParameterError, config_diff, describes
 from .progress import LOG, RunProgress, log_to_file
 from .stepper import StepFailure, Stepper
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from .problems.bar import BarCase
+    from .problems.membrane import CuttingCase, PrenotchedCase
 
 #: summary keys that depend on the machine, its load or the session, not on the computation;
 #: runs are compared without them (reproducibility, resume)
@@ -45,7 +60,7 @@ class OutputDirError(ValueError):
     """The output directory cannot be used for this run."""
 
 
-def case_for(config, mesh=None):
+def case_for(config, mesh=None) -> BarCase | CuttingCase | PrenotchedCase:
     """The case (:class:`~ngvpf.problems.base.Case`) of a run configuration."""
     if config.kind == "bar":
         from .problems.bar import BarCase
@@ -86,8 +101,24 @@ def provenance(started: str | None = None) -> dict:
             "started": started or time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 
 
+#: the checkpoint of a run directory
+CHECKPOINT = "checkpoint.npz"
+#: a file whose presence ends a run after its current step (what a sweep writes on a signal)
+STOP_FILE = "STOP"
 #: the files of a run directory that a new run over it replaces
-RUN_FILES = ("history.csv", "summary.json", "checkpoint.pkl", "config.json", "run.log")
+RUN_FILES = ("history.csv", "summary.json", CHECKPOINT, "config.json", "run.log", STOP_FILE)
+
+
+class Interrupted(RuntimeError):
+    """The run was ended by a signal or a stop file, after a checkpoint and a summary with
+    status ``interrupted``."""
+
+
+def _clear(out: Path) -> None:
+    for name in RUN_FILES:
+        p = out / name
+        if p.exists():
+            p.unlink()
 
 
 def _prepare_dir(out: Path, config, overwrite: bool, resume: bool) -> bool:
@@ -95,6 +126,7 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool) -> bool:
     (``resume`` and one is there)."""
     cfg = config.to_dict()
     probe = out / ".write_test"
+    stop = out / STOP_FILE
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe.write_text("x")
@@ -102,27 +134,32 @@ def _prepare_dir(out: Path, config, overwrite: bool, resume: bool) -> bool:
     except OSError as err:
         raise OutputDirError(f"output directory {out} is not writable: {err}") from err
     cfg_file = out / "config.json"
+    old = None
+    if cfg_file.exists():
+        try:
+            old = results.read_json(cfg_file)
+        except ValueError:          # a config.json that is not JSON describes no run
+            old = None
     if resume:
-        if not (out / "checkpoint.pkl").exists():
-            raise OutputDirError(f"cannot resume: {out} holds no checkpoint.pkl")
         # a run may be continued with a later time limit (t_max), crack length (a_stop) or
         # other output settings, nothing else changed
-        if cfg_file.exists() and not describes(results.read_json(cfg_file), config,
-                                               RESUME_FREE):
-            raise OutputDirError(f"cannot resume: {out}/config.json describes a different run")
-        return True     # config.json is rewritten once the checkpoint has been checked
-    if cfg_file.exists() or (out / "history.csv").exists():
-        old = results.read_json(cfg_file) if cfg_file.exists() else None
+        if old is not None and not describes(old, config, RESUME_FREE):
+            diff = "; ".join(config_diff(old, cfg, RESUME_FREE)) or "unreadable"
+            raise OutputDirError(f"cannot resume: {cfg_file} describes a different run ({diff})")
+        if (out / CHECKPOINT).exists():
+            stop.unlink(missing_ok=True)    # the stop that ended the previous session
+            return True     # config.json is rewritten once the checkpoint has been checked
+        LOG.warning(f"{out} holds no checkpoint to resume from: starting the run over")
+        _clear(out)
+    elif cfg_file.exists() or (out / "history.csv").exists():
         same = old is not None and describes(old, config)
         if not overwrite:
             what = "the same run" if same else "a different run"
             raise OutputDirError(f"output directory {out} already holds {what}; pass "
                                  f"overwrite=True (--overwrite) to replace it"
                                  + (" or resume=True (--resume) to continue it" if same else ""))
-        for name in RUN_FILES:
-            p = out / name
-            if p.exists():
-                p.unlink()
+        _clear(out)
+    stop.unlink(missing_ok=True)
     results.write_json(cfg_file, cfg)
     return False
 
@@ -132,9 +169,12 @@ class Run:
 
     def __init__(self, config, out: Path | None, checkpoint_every: int = 200,
                  checkpoint_seconds: float = 60.0, log=None, progress: bool = False,
-                 name: str = ""):
+                 name: str = "", stop_files=()):
         self.config = config
         self.out = Path(out) if out is not None else None
+        #: files whose presence ends the run after the current step
+        self.stop_files = ([self.out / STOP_FILE] if self.out is not None else []) + [
+            Path(f) for f in stop_files]
         self.checkpoint_every = checkpoint_every
         self.checkpoint_seconds = checkpoint_seconds
         self.log = log
@@ -152,9 +192,13 @@ class Run:
         self.fields = None
         self.progress = None
         self.checkpoint_time = 0.0   # wall time spent writing checkpoints (this session)
+        self.checkpoints = 0         # and how many
+        self.checkpoint_bytes = 0    # size of the last one
+        self.stop_reason = None      # set by a signal or a stop file: end after this step
 
     # -- checkpoints -------------------------------------------------------------------------
-    def checkpoint(self):
+    def checkpoint(self) -> None:
+        """Write the state of the last accepted step to ``out/checkpoint.npz``."""
         if self.out is None:
             return
         t0 = time.perf_counter()
@@ -163,18 +207,15 @@ class Run:
             "config": self.config.to_dict(),
             "phase_index": self.phase_index,
             "phase_started": self.phase_started,
-            "stepper": {"t": st.t, "step": st.step, "dt_next": st.dt_next, "R": st.R,
-                        "dt_prev": st.dt_prev, "dt_prev2": st.dt_prev2,
-                        "phase_steps": st.phase_steps,
-                        "ledger": st.ledger.state(), "history": st.history},
+            "stepper": st.state(),
             "problem": prob.state(),
             "case": self.case.state(),
             "fields": prob.model.field_arrays(),
-            "mesh": prob.mesh,
             "wall_time": self.wall_before + time.perf_counter() - self.wall0,
         }
-        results.save_pickle(self.out / "checkpoint.pkl", state)
+        self.checkpoint_bytes = checkpoint.save(self.out / CHECKPOINT, state, prob.mesh)
         self._last_ckpt = time.perf_counter()
+        self.checkpoints += 1
         self.checkpoint_time += self._last_ckpt - t0
 
     def _on_step(self, row):
@@ -193,29 +234,34 @@ class Run:
                or time.perf_counter() - self._last_ckpt > self.checkpoint_seconds)
         if due:
             self.checkpoint()
+        if self.stop_reason is None:
+            f = next((f for f in self.stop_files if f.exists()), None)
+            if f is not None:
+                self.stop_reason = f"{f} appeared"
+        if self.stop_reason is not None:
+            raise Interrupted(self.stop_reason)
 
     # -- the run -----------------------------------------------------------------------------
-    def start(self, resume: bool):
-        state = None
+    def start(self, resume: bool) -> None:
+        state = mesh = None
         if resume:
-            state = results.load_pickle(self.out / "checkpoint.pkl")
+            f = self.out / CHECKPOINT
+            try:
+                state, mesh = checkpoint.load(f)
+            except checkpoint.CheckpointError as err:
+                raise OutputDirError(f"cannot resume: {err}") from None
             # a run may be continued with a later t_max or a_stop, nothing else changed
             if not describes(state["config"], self.config, RESUME_FREE):
-                raise OutputDirError("checkpoint belongs to a different configuration")
+                diff = "; ".join(config_diff(state["config"], self.config.to_dict(),
+                                             RESUME_FREE))
+                raise OutputDirError(f"cannot resume: {f} belongs to another configuration "
+                                     f"({diff})")
             results.write_json(self.out / "config.json", self.config.to_dict())
-        self.case = case_for(self.config, mesh=None if state is None else state["mesh"])
-        self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step)
-        self.stepper.t = self.case.t_start
-        self.stepper.extra_measure = self.case.measure_extra
+        self.case = case_for(self.config, mesh=mesh)
+        self.stepper = Stepper(self.case.problem, self.config.solver, on_step=self._on_step,
+                               t0=self.case.t_start, extra_measure=self.case.measure_extra)
         if state is not None:
-            st = self.stepper
-            s = state["stepper"]
-            st.t, st.step, st.dt_next, st.R = s["t"], s["step"], s["dt_next"], s["R"]
-            st.dt_prev, st.dt_prev2, st.phase_steps = s["dt_prev"], s["dt_prev2"], \
-                s["phase_steps"]
-            for k, v in s["ledger"].items():
-                setattr(st.ledger, k, v)
-            st.history = list(s["history"])
+            self.stepper.restore(state["stepper"])
             self.case.problem.set_state(state["problem"])
             self.case.set_state(state["case"])
             self.case.problem.model.set_field_arrays(state["fields"])
@@ -264,6 +310,14 @@ class Run:
             self._write_summary(summary)
             LOG.error(f"{self.name + ': ' if self.name else ''}run failed: {err}")
             raise
+        except Interrupted as err:
+            summary = self._summary("interrupted", reason=str(err))
+            self.checkpoint()
+            self._write_summary(summary)
+            LOG.warning(f"{self.name + ': ' if self.name else ''}run interrupted ({err}) at "
+                        f"step {self.stepper.step}, t = {self.stepper.t:.6g}: checkpoint and "
+                        f"summary written; `ngvpf resume {self.out}` continues it")
+            raise
         finally:
             if self.history_file is not None:
                 self.history_file.close()
@@ -289,7 +343,9 @@ class Run:
                "staggered_per_step": float(np.mean([r["staggered"] for r in h])) if h else 0.0,
                "newton_per_step": float(np.mean([r["newton"] for r in h])) if h else 0.0,
                "compile": model.compile_used,
-               "performance": {**performance(h), "checkpoint_s": self.checkpoint_time}}
+               "performance": {**performance(h), "checkpoint_s": self.checkpoint_time,
+                               "checkpoints": self.checkpoints,
+                               "checkpoint_mb": self.checkpoint_bytes / 1e6}}
         try:
             out.update(self.case.summarize(st))
         except Exception as err:  # a failed run may not have what the summary needs
@@ -326,11 +382,13 @@ def performance(history) -> dict:
 
 def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200,
         checkpoint_seconds=60.0, log=None, threads=None, progress=False,
-        name="") -> RunResult:
+        name="", stop_files=()) -> RunResult:
     """Run ``config`` (a run configuration from :mod:`ngvpf.params`) into ``out``.
 
     Returns a :class:`RunResult`; its summary is also written to ``out/summary.json``.  Raises
-    :class:`~ngvpf.stepper.StepFailure` after writing a failed summary and a checkpoint.
+    :class:`~ngvpf.stepper.StepFailure` after writing a failed summary and a checkpoint, and
+    :class:`Interrupted` after a signal (SIGTERM, SIGINT) or the appearance of ``out/STOP``
+    or one of ``stop_files``, with a checkpoint and an ``interrupted`` summary.
     ``threads``: NGSolve task-manager threads (default: ``$NGVPF_THREADS`` or all cores; 1
     switches it off).  ``progress``: a progress bar on a terminal; ``log``: a callable that
     gets every history row.  Checkpoints are written every ``checkpoint_every`` steps and
@@ -339,8 +397,9 @@ def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200
     resumed = False
     if out is not None:
         resumed = _prepare_dir(Path(out), config, overwrite, resume)
-    r = Run(config, out, checkpoint_every, checkpoint_seconds, log, progress, name)
-    with log_to_file(None if out is None else Path(out) / "run.log"), task_manager(threads):
+    r = Run(config, out, checkpoint_every, checkpoint_seconds, log, progress, name, stop_files)
+    with log_to_file(None if out is None else Path(out) / "run.log"), task_manager(threads), \
+            stop_on_signals(r):
         LOG.info(f"{name + ': ' if name else ''}{'resuming' if resumed else 'starting'} a "
                  f"{config.kind} run" + (f" in {out}" if out is not None else ""))
         r.start(resumed)
@@ -348,6 +407,32 @@ def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200
         LOG.info(f"{name + ': ' if name else ''}{summary['status']}: {summary['steps']} steps, "
                  f"{summary['wall_time_s']:.1f} s")
     return RunResult(summary, r.stepper.history, r.case, r.stepper)
+
+
+@contextlib.contextmanager
+def stop_on_signals(r: Run) -> Iterator[None]:
+    """SIGTERM and SIGINT end the run ``r`` after its current step (``r.stop_reason``); a second
+    one stops the process at once.  Only in the main thread (where Python delivers signals);
+    elsewhere, e.g. in a Dask worker's thread, the stop files do the same."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if r.stop_reason is not None:             # the second one: at once
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        r.stop_reason = f"{name} received"
+        LOG.warning(f"{name}: the run ends after its current step, with a checkpoint (a "
+                    f"second {name} stops it at once)")
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def ngsolve_threads() -> int:
@@ -358,7 +443,7 @@ def ngsolve_threads() -> int:
         return ngs.GetNumThreads()
 
 
-def task_manager(threads=None):
+def task_manager(threads=None) -> contextlib.AbstractContextManager[None]:
     """NGSolve's task manager with ``threads`` threads (default: ``$NGVPF_THREADS`` or all
     cores), or no task manager for ``threads = 1``.
 

@@ -37,10 +37,10 @@ class Timers:
     damage: float = 0.0
     other: float = 0.0
 
-    def reset(self):
+    def reset(self) -> None:
         self.assembly = self.factorisation = self.cv_update = self.damage = self.other = 0.0
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, float]:
         return {"t_assembly": self.assembly, "t_factorisation": self.factorisation,
                 "t_cv_update": self.cv_update, "t_damage": self.damage}
 
@@ -49,6 +49,33 @@ class Timers:
 #: ill-conditioned Hessian (the residual stiffness k = 1e-6 of broken elements), not a
 #: direction of negative curvature: the iterate is then stationary to the attainable accuracy
 NOISE_FLOOR = 1e-10
+
+
+# ---------------------------------------------------------------------------------------------
+# the line search of both Newton methods
+# ---------------------------------------------------------------------------------------------
+def backtrack(form, x, direction, trial, energy: float, dec: float, quadratic: bool,
+              admissible=None, project=None,
+              max_halvings: int = 30) -> tuple[float, float, int] | None:
+    """Backtracking along ``x + step * direction``, ``step = 1, 1/2, ...``: a trial point
+    (projected by ``project(trial)`` if given) is accepted when it is admissible and its energy
+    is finite and at most ``energy`` plus round-off; with ``quadratic`` (a predicted decrease
+    ``dec`` in the quadratic regime) the full step is accepted without the energy, at
+    ``energy - dec/2``.  Returns ``(step, energy at the trial point, halvings)`` with ``trial``
+    holding the point, or ``None`` when no step of the ``max_halvings`` is accepted."""
+    step = 1.0
+    for k in range(max_halvings):
+        trial.data = x + step * direction
+        if project is not None:
+            project(trial)
+        if admissible is None or admissible(trial):
+            if quadratic and step == 1.0:
+                return step, energy - 0.5 * dec, k
+            e_new = form.Energy(trial)
+            if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
+                return step, e_new, k
+        step *= 0.5
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -130,26 +157,19 @@ class EnergyNewton:
             if dec < 0:
                 raise SolverError("indefinite Newton system",
                                   f"iteration {assembled}, w.r = {dec:.3e}")
-            step = 1.0
             t0 = time.perf_counter()
             # in the quadratic regime (tiny decrement) the full step is taken without the energy
             # comparison; it must still be admissible
             quadratic = abs(dec) <= 1e-8 * max(abs(energy), 1.0)
-            for _ in range(self.max_halvings):
-                trial.data = u - step * w
-                if self.admissible is None or self.admissible(trial):
-                    if quadratic and step == 1.0:
-                        e_new = energy - 0.5 * dec
-                        break
-                    e_new = form.Energy(trial)
-                    if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
-                        break
-                step *= 0.5
-            else:
+            w.FV().NumPy()[:] *= -1.0    # the descent direction
+            found = backtrack(form, u, w, trial, energy, dec, quadratic, self.admissible,
+                              max_halvings=self.max_halvings)
+            if found is None:
                 self.timers.assembly += time.perf_counter() - t0
                 raise SolverError("line search failed",
                                   f"iteration {assembled}, no admissible descent after "
                                   f"{self.max_halvings} halvings (decrement {dec:.3e})")
+            _, e_new, _ = found
             u.data = trial
             energy = e_new
             # converged already?  The decrement with the Hessian just factorised is a sharp
@@ -196,7 +216,8 @@ def _csr(mat, n) -> sp.csr_matrix:
 
 
 def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, lower: np.ndarray,
-                           upper: np.ndarray, free: np.ndarray, tol: float, maxit: int):
+                           upper: np.ndarray, free: np.ndarray, tol: float,
+                           maxit: int) -> tuple[np.ndarray, int, float, int, int]:
     """Minimise the quadratic ``q(d) = q(d0) + r0.(d - d0) + 1/2 (d - d0).K(d - d0)`` subject to
     ``lower <= d <= upper`` on the ``free`` entries (the others stay at ``d0``).
 
@@ -265,7 +286,7 @@ class CoupledInfo:
     :meth:`ProjectedNewton._chord`), ``negative_curvature`` (iterations that left a point
     of negative curvature, :attr:`ProjectedNewton.negative_curvature`), and the Newton
     iterations and failures of the local solve before it
-    (:meth:`ngvpf.model.PhaseFieldModel.solve_coupled`; not in ``iterations``)."""
+    (:meth:`ngvpf.model.schemes.CoupledScheme.solve`; not in ``iterations``)."""
 
     iterations: int
     decrement: float
@@ -352,7 +373,8 @@ class ProjectedNewton:
     def __init__(self, form, gfx, freedofs: np.ndarray, offset: int, n_d: int, tol: float,
                  maxit: int, inverse="sparsecholesky", admissible=None,
                  timers: Timers | None = None, max_halvings=30, chord_steps=5,
-                 pattern_rings=3):
+                 pattern_rings=3, chord_entry=3e-2, chord_rate=0.3, quadratic_below=1e-8,
+                 qp_warm=True, max_qp=50, small_systems=False):
         self.form, self.gfx = form, gfx
         self.free = freedofs.copy()
         self.offset, self.n_d = offset, n_d
@@ -376,16 +398,16 @@ class ProjectedNewton:
         self._adj_dd = None
         self.symbolic = 0
         self.numeric = 0
-        self.max_qp = 50
-        self.qp_warm = True
+        self.max_qp = max_qp
+        self.qp_warm = qp_warm
         # chord steps near the solution (see _chord); chords counts them over the solver's life
         self.chord_steps = chord_steps
-        self.chord_entry = 3e-2
-        self.chord_rate = 0.3
+        self.chord_entry = chord_entry
+        self.chord_rate = chord_rate
         self.chords = 0
         # below this decrement (relative to max(|E|, 1)) the full step is taken without the
         # energy comparison (the quadratic regime; see the class docstring)
-        self.quadratic_below = 1e-8
+        self.quadratic_below = quadratic_below
         # leave points of negative curvature along -p instead of raising (set per solve by
         # the caller, see the class docstring)
         self.negative_curvature = False
@@ -399,11 +421,11 @@ class ProjectedNewton:
         # factorise the Hessian on the free dofs with scipy's SuperLU on the extracted
         # submatrix instead of NGSolve's sparse Cholesky on the whole matrix (see inverse_on):
         # for a solve over a small patch of a large mesh
-        self.small_systems = False
+        self.small_systems = small_systems
         self._diag_key = None
         self._diag_pos = None
 
-    def inverse_on(self, mask: np.ndarray):
+    def inverse_on(self, mask: np.ndarray) -> ngs.BaseMatrix:
         """Inverse of the Hessian on the free dofs ``mask`` (zero on the others).
 
         With ``sparsecholesky`` and ``pattern_rings > 0`` the factorised pattern does not
@@ -661,27 +683,19 @@ class ProjectedNewton:
                 # (a negative decrement above the noise floor: round-off, see EnergyNewton)
                 self._last_correction(x, sv, 1.0, dec, energy, lower, upper)
                 return CoupledInfo(it, abs(dec), int((lo | up).sum()), **work)
-            step = 1.0
             t0 = time.perf_counter()
             # in the quadratic regime the full step is taken without the energy comparison
             # (never along a direction of negative curvature: no quadratic model holds there)
             quadratic = dec <= self.quadratic_below * max(abs(energy), 1.0) and not flipped
-            for _ in range(self.max_halvings):
-                trial.data = x + step * sv
-                self._project(trial, lower, upper)
-                if self.admissible is None or self.admissible(trial):
-                    if quadratic and step == 1.0:
-                        e_new = energy - 0.5 * dec
-                        break
-                    e_new = form.Energy(trial)
-                    if math.isfinite(e_new) and e_new <= energy + 1e-13 * max(abs(energy), 1.0):
-                        break
-                step *= 0.5
-                work["halvings"] += 1
-            else:
+            found = backtrack(form, x, sv, trial, energy, dec, quadratic, self.admissible,
+                              lambda v: self._project(v, lower, upper), self.max_halvings)
+            if found is None:
+                work["halvings"] += self.max_halvings
                 self.timers.assembly += time.perf_counter() - t0
                 raise SolverError("coupled line search failed",
                                   f"iteration {it}, decrement {dec:.3e}")
+            step, e_new, halvings = found
+            work["halvings"] += halvings
             x.data = trial
             energy = e_new
             work["short_steps"] += step < 1.0

@@ -78,14 +78,32 @@ class Phase:
 
 
 class Stepper:
-    """Adaptive time stepping of a problem (see :mod:`ngvpf.problems`)."""
+    """Adaptive time stepping of a problem (see :mod:`ngvpf.problems`).
 
-    def __init__(self, problem, solver: Solver, on_step: Callable[[dict], None] | None = None):
+    Parameters
+    ----------
+    problem
+        The problem to advance (its ``model`` holds the fields).
+    solver : Solver
+        Tolerances, step control and scheme.
+    on_step : callable, optional
+        Called with each accepted step's history row.
+    t0 : float
+        Time of the initial state.
+    extra_measure : callable, optional
+        ``extra_measure() -> dict`` of case-specific measurements added to every row.
+    """
+
+    #: the scalar step-control attributes a checkpoint restores
+    STATE_KEYS = ("t", "step", "dt_next", "dt_prev", "dt_prev2", "phase_steps", "R")
+
+    def __init__(self, problem, solver: Solver, on_step: Callable[[dict], None] | None = None,
+                 t0: float = 0.0, extra_measure: Callable[[], dict] | None = None):
         self.problem = problem
         self.model = problem.model
         self.solver = solver
         self.on_step = on_step
-        self.t = 0.0
+        self.t = float(t0)
         self.step = 0
         self.dt_next = solver.steps.dt0
         self.dt_prev = solver.steps.dt0
@@ -95,16 +113,34 @@ class Stepper:
         self.R = 0.0
         self.history: list[dict] = []
         self._predictor_shortened = False   # in the last attempt (see _attempt)
-        self.extra_measure = None     # case-specific measurements (callable -> dict)
+        self.extra_measure = extra_measure
         self.phase_name = ""
         e = self.model.energies_now()
         self.ledger.start(e["E_stored"], e["E_frac"])
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def state(self) -> dict:
+        """Step control, books and history as plain data (the fields live in the model)."""
+        s = {k: getattr(self, k) for k in self.STATE_KEYS}
+        s["ledger"] = self.ledger.state()
+        s["history"] = self.history
+        return s
+
+    def restore(self, state: dict) -> None:
+        """Continue from a dict written by :meth:`state`."""
+        for k in self.STATE_KEYS:
+            setattr(self, k, state[k])
+        self.step, self.phase_steps = int(self.step), int(self.phase_steps)
+        self.ledger.restore(state["ledger"])
+        self.history = [dict(r) for r in state["history"]]
 
     # -- one step ----------------------------------------------------------------------------
     def _attempt(self, phase: Phase, dt: float, snap: bool = False):
         """One try of a step of ``dt``; ``snap``: the coupled solve may leave points of
         negative curvature, and the energy such a step releases is booked as ``D_snap``.
-        Returns ``(info, densities, reaction, external work of the step, D_snap)``."""
+        Returns ``(info, densities, reaction, external work of the step, D_snap,
+        measurements)``.  A non-finite value in the fields or in any measured quantity fails
+        the attempt: it never reaches the history."""
         m, p = self.model, self.problem
         p.restore()
         ubar_old = p.ubar_n
@@ -126,10 +162,16 @@ class Stepper:
             raise SolverError("damage change too large",
                               f"max|d - d_n| = {info.dd_step:.3f} > dd_max = "
                               f"{self.solver.steps.dd_max}")
+        bad = m.non_finite_field()
+        if bad is not None:
+            raise SolverError("non-finite result", f"the field {bad} has a non-finite value")
         e = m.ledger_densities(dt)
         R = p.reaction()
-        for k, v in {**e, "R": R}.items():
-            if not math.isfinite(v):
+        meas = p.measure()
+        if self.extra_measure is not None:
+            meas.update(self.extra_measure())
+        for k, v in {**e, "R": R, **meas}.items():
+            if isinstance(v, float) and not math.isfinite(v):
                 raise SolverError("non-finite result", f"{k} = {v}")
         dW = 0.5 * (self.R + R) * (p.ubar - ubar_old)
         # energy error of this step: too large means the step does not resolve the process
@@ -152,7 +194,7 @@ class Stepper:
             raise SolverError("energy error of the step too large",
                               f"|residual| = {abs(de):.3e} > {self.solver.steps.balance_tol} x "
                               f"{scale:.3e}")
-        return info, e, R, dW, d_snap
+        return info, e, R, dW, d_snap, meas
 
     def _step_size(self, phase: Phase) -> tuple[float, bool]:
         """Step size for the next attempt, and whether it was shortened to land on t_end."""
@@ -182,7 +224,7 @@ class Stepper:
                 # after snap_after_cuts cuts, or in the last attempt, a step may leave a point
                 # of negative curvature (Solver.snap)
                 snap = s.snap and (cuts >= s.snap_after_cuts or last)
-                info, e, R, dW, d_snap = self._attempt(phase, dt, snap=snap)
+                info, e, R, dW, d_snap, meas = self._attempt(phase, dt, snap=snap)
                 break
             except SolverError as err:
                 reason = err.reason
@@ -201,9 +243,6 @@ class Stepper:
         self.step += 1
         self.phase_steps += 1
         self.dt_prev2, self.dt_prev = self.dt_prev, dt
-        meas = p.measure()
-        if self.extra_measure is not None:
-            meas.update(self.extra_measure())
         p.accept()
         # next step size
         fac = s.dt_grow if (info.staggered <= s.easy_iterations and cuts == 0) else 1.0

@@ -7,16 +7,22 @@ runs a set of named configurations into it:
 
 * a case whose directory holds a finished run of the same configuration (``summary.json``
   with status ``ok`` or ``failed``) is not run again, its summary is read;
-* an interrupted one (a checkpoint of the same configuration and no final summary) is
-  resumed; one killed before its first checkpoint starts over;
+* an interrupted one (a checkpoint of the same configuration and no final summary, or a
+  summary with status ``interrupted``) is resumed; one killed before its first checkpoint
+  starts over;
 * each case holds an exclusive lock on ``ROOT/<name>/.lock`` (``fcntl.lockf``, which also
   works on NFS with a lock daemon) while it runs, so that two sweeps started on the same store
   never run a case twice: the second waits for the first and then reads its summary.
 
+A signal (SIGTERM, SIGINT) to the process that runs the cases ends them cleanly after their
+current step (each with a checkpoint and an ``interrupted`` summary) and starts no further
+case; ``ROOT/STOP`` does the same from outside (e.g. a file written on another node).
+
 With ``jobs = 1`` and no scheduler the cases run in this process, one after another.
 Otherwise they are independent tasks on Dask (``distributed``): a local cluster of ``jobs``
 single-threaded worker processes, an existing scheduler (``scheduler = "tcp://host:8786"``),
-or workers submitted as batch jobs by ``dask-jobqueue`` (``cluster = "slurm"`` or ``"pbs"``).
+or workers submitted as batch jobs by ``dask-jobqueue`` (``cluster = "slurm"`` or ``"pbs"``);
+the runs expected to take longest start first (:func:`expected_cost`).
 :func:`sweep` is the grid version (``ngvpf sweep``): the product of value lists of
 configuration keys, with every run's summary gathered into ``OUT/sweep.csv``.
 """
@@ -32,12 +38,19 @@ import time
 from collections.abc import Iterable, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from . import config as cfgio
 from . import results
 from .params import RESUME_FREE, TIME_LIMIT, describes, run_from_dict
 from .progress import LOG
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from dask_jobqueue import JobQueueCluster
+    from distributed import Client
+    from distributed.deploy import Cluster
 
 
 class SweepError(ValueError):
@@ -78,7 +91,7 @@ def finished_same_run(path: Path, config, statuses=("ok",)) -> bool:
     return bool(ended) and describes(stored, config, TIME_LIMIT + free)
 
 
-def finished_run(root: Path, config, free=(("loading", "a_stop"),) + TIME_LIMIT):
+def finished_run(root: Path, config, free=(("loading", "a_stop"),) + TIME_LIMIT) -> Path | None:
     """The finished run (status ``ok``) under ``root`` that describes ``config`` up to the
     fields ``free`` (by default the crack length and the time that end a cutting run), the one
     that got furthest (``a_final``) if several do; ``None`` if there is none.  Lets a study
@@ -117,7 +130,7 @@ def collect_cases(cases: Mapping[str, Any], root: Path) -> dict:
 
 
 @contextmanager
-def run_lock(run_dir: Path):
+def run_lock(run_dir: Path) -> Iterator[None]:
     """Hold the exclusive lock of a run directory (waiting for another process that holds
     it)."""
     run_dir = Path(run_dir)
@@ -139,32 +152,38 @@ def run_lock(run_dir: Path):
 
 def execute_case(config: Mapping | Any, run_dir: str | Path, threads: int | None = None,
                  overwrite: bool = False, progress: bool = False, name: str = "",
-                 checkpoint_every: int = 200, checkpoint_seconds: float = 60.0) -> dict:
+                 checkpoint_every: int = 200, checkpoint_seconds: float = 60.0,
+                 stop_root: bool = False) -> dict:
     """Run one case into ``run_dir`` under its lock and return its summary (with ``run_dir``
     and ``reused``: whether a finished run was read instead).  ``config`` is a run
     configuration or its dict (what a Dask task carries).  A run that fails returns its
-    summary with status ``failed``; a directory that cannot be used, status ``error``."""
-    from .runner import OutputDirError, run
+    summary with status ``failed``, an interrupted one ``interrupted``; a directory that
+    cannot be used, status ``error``.  ``stop_root``: the case store's ``STOP`` file stops the
+    run too, and keeps it from starting."""
+    from .runner import CHECKPOINT, STOP_FILE, Interrupted, OutputDirError, run
     from .stepper import StepFailure
     cfg = run_from_dict(config) if isinstance(config, Mapping) else config
     run_dir = Path(run_dir)
+    sweep_stop = run_dir.parent / STOP_FILE
     with run_lock(run_dir):
         if not overwrite and finished_same_run(run_dir, cfg, ("ok", "failed")):
             s = results.read_json(run_dir / "summary.json")
             return {**s, "run_dir": str(run_dir), "reused": True}
-        resume = ((run_dir / "checkpoint.pkl").exists()
-                  and same_config(run_dir, cfg, RESUME_FREE) and not overwrite)
-        fresh_over = (not resume and not overwrite
-                      and same_config(run_dir, cfg, RESUME_FREE))
-        if fresh_over:
+        if stop_root and sweep_stop.exists():
+            return {"status": "interrupted", "reason": f"{sweep_stop}: not started",
+                    "run_dir": str(run_dir), "reused": False}
+        same = same_config(run_dir, cfg, RESUME_FREE)
+        resume = same and not overwrite
+        if same and not (run_dir / CHECKPOINT).exists():
             LOG.info(f"[{name}] {run_dir} holds an interrupted run without a checkpoint: "
                      f"starting it over")
         try:
-            res = run(cfg, run_dir, overwrite=overwrite or fresh_over, resume=resume,
-                      threads=threads, progress=progress, name=name,
-                      checkpoint_every=checkpoint_every, checkpoint_seconds=checkpoint_seconds)
+            res = run(cfg, run_dir, overwrite=overwrite, resume=resume, threads=threads,
+                      progress=progress, name=name, checkpoint_every=checkpoint_every,
+                      checkpoint_seconds=checkpoint_seconds,
+                      stop_files=[sweep_stop] if stop_root else [])
             summary = res.summary
-        except StepFailure:
+        except (StepFailure, Interrupted):
             summary = results.read_json(run_dir / "summary.json")
         except OutputDirError as err:
             summary = {"status": "error", "reason": str(err)}
@@ -177,14 +196,47 @@ def _task(config_dict: dict, run_dir: str, threads: int, overwrite: bool, name: 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     return execute_case(config_dict, run_dir, threads=threads, overwrite=overwrite, name=name,
                         checkpoint_every=checkpoint_every,
-                        checkpoint_seconds=checkpoint_seconds)
+                        checkpoint_seconds=checkpoint_seconds, stop_root=True)
+
+
+@contextmanager
+def _signals_stop(root: Path):
+    """In the main thread: SIGTERM and SIGINT write ``root/STOP`` (the runs end after their
+    current step, no further one starts); a second signal stops at once."""
+    import signal
+    import threading
+
+    from .runner import STOP_FILE
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    stop = Path(root) / STOP_FILE
+    state = {"signalled": False}
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if state["signalled"]:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        state["signalled"] = True
+        stop.parent.mkdir(parents=True, exist_ok=True)
+        stop.write_text(f"{name}\n")
+        LOG.warning(f"{name}: the runs end after their current step and no further one "
+                    f"starts (a second {name} stops at once)")
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 # ---------------------------------------------------------------------------------------------
 # Dask
 # ---------------------------------------------------------------------------------------------
 def make_client(jobs: int = 2, scheduler: str | None = None, cluster: str | None = None,
-                cluster_options: Mapping[str, Any] | None = None):
+                cluster_options: Mapping[str, Any] | None = None) -> tuple[Client, Cluster | None]:
     """A ``distributed.Client`` and the cluster it owns (``None`` for an existing scheduler):
     a local cluster of ``jobs`` single-threaded worker processes, the scheduler at the address
     ``scheduler``, or ``jobs`` single-core batch jobs of ``dask-jobqueue`` (``cluster`` =
@@ -209,7 +261,7 @@ def make_client(jobs: int = 2, scheduler: str | None = None, cluster: str | None
     return Client(c), c
 
 
-def jobqueue_cluster(kind: str, options: Mapping[str, Any]):
+def jobqueue_cluster(kind: str, options: Mapping[str, Any]) -> JobQueueCluster:
     """A ``dask_jobqueue`` cluster of single-core workers (one run each at a time) whose jobs
     start with one thread for BLAS and NGSolve and with this Python."""
     try:
@@ -227,6 +279,21 @@ def jobqueue_cluster(kind: str, options: Mapping[str, Any]):
     return classes[kind](**opts)
 
 
+def expected_cost(config) -> float:
+    """A rough ordering key for the time a run takes (larger: longer), by which the parallel
+    runs of :func:`run_many` are started, longest first, so that a long run started last does
+    not leave the other workers idle at the end.
+
+    For a cutting run, ``tau (1 + beta)``: the time the material behind the tip takes to relax,
+    in units of ``tau_d``; the slower crack of a large one needs more time steps, which are
+    bounded by ``dt_max``.  Every other run: 0 (the given order is kept).
+    """
+    if getattr(config, "kind", None) == "cutting":
+        m = config.material
+        return m.tau * (1.0 + m.beta)
+    return 0.0
+
+
 def run_many(cases: Mapping[str, Any], root: Path, *, jobs: int = 1, client=None,
              scheduler: str | None = None, cluster: str | None = None,
              cluster_options: Mapping[str, Any] | None = None, threads: int | None = None,
@@ -235,11 +302,15 @@ def run_many(cases: Mapping[str, Any], root: Path, *, jobs: int = 1, client=None
     """Run every ``name -> config`` of ``cases`` into ``root/name``; returns the summaries in
     the order of ``cases`` (see the module docstring).  ``threads``: NGSolve threads per run
     (default: all cores in this process, 1 on Dask workers)."""
+    from .runner import STOP_FILE
     root = Path(root)
     names = list(cases)
     parallel = client is not None or scheduler is not None or cluster is not None or jobs > 1
     out = {}
     t0 = time.perf_counter()
+    stop = root / STOP_FILE
+    if stop.exists():               # a stop of an earlier session
+        stop.unlink()
 
     def report(i, name, s):
         what = "reused" if s.get("reused") else f"{s.get('wall_time_s', 0.0):.0f} s"
@@ -252,28 +323,37 @@ def run_many(cases: Mapping[str, Any], root: Path, *, jobs: int = 1, client=None
             out[name] = execute_case(cases[name], root / name, threads=threads,
                                      overwrite=overwrite, progress=progress, name=name,
                                      checkpoint_every=checkpoint_every,
-                                     checkpoint_seconds=checkpoint_seconds)
+                                     checkpoint_seconds=checkpoint_seconds, stop_root=True)
             report(i, name, out[name])
+            if out[name].get("status") == "interrupted":
+                for rest in names[i:]:
+                    out[rest] = {"status": "interrupted", "reason": "not started",
+                                 "run_dir": str(root / rest)}
+                break
         return out
     from distributed import as_completed
     own = None
     if client is None:
         client, own = make_client(jobs, scheduler, cluster, cluster_options)
     try:
-        futures = {client.submit(_task, cases[n].to_dict(), str(root / n), threads or 1,
-                                 overwrite, n, checkpoint_every, checkpoint_seconds,
-                                 key=f"ngvpf-{n}-{time.time_ns()}", pure=False): n
-                   for n in names}
-        workers = len(client.scheduler_info().get("workers", {}))
-        LOG.info(f"{len(names)} runs on Dask, {workers} worker(s) now")
-        for i, fut in enumerate(as_completed(futures), 1):
-            n = futures[fut]
-            try:
-                out[n] = fut.result()
-            except Exception as err:     # a worker died: the run can be resumed later
-                out[n] = {"status": "error", "reason": f"{type(err).__name__}: {err}",
-                          "run_dir": str(root / n)}
-            report(i, n, out[n])
+        with _signals_stop(root):
+            # the longest runs first (Dask runs higher priorities first; stable among equals)
+            order = sorted(names, key=lambda n: -expected_cost(cases[n]))
+            futures = {client.submit(_task, cases[n].to_dict(), str(root / n), threads or 1,
+                                     overwrite, n, checkpoint_every, checkpoint_seconds,
+                                     key=f"ngvpf-{n}-{time.time_ns()}", pure=False,
+                                     priority=len(order) - i): n
+                       for i, n in enumerate(order)}
+            workers = len(client.scheduler_info().get("workers", {}))
+            LOG.info(f"{len(names)} runs on Dask, {workers} worker(s) now")
+            for i, fut in enumerate(as_completed(futures), 1):
+                n = futures[fut]
+                try:
+                    out[n] = fut.result()
+                except Exception as err:     # a worker died: the run can be resumed later
+                    out[n] = {"status": "error", "reason": f"{type(err).__name__}: {err}",
+                              "run_dir": str(root / n)}
+                report(i, n, out[n])
     finally:
         if own is not None:
             client.close()

@@ -43,7 +43,7 @@ LAWSON5_C = tuple(sum(row) for row in LAWSON5_A)
 LAWSON5_STABILITY = 3.734
 
 
-def lawson5_substeps(rho_dt, safety: float = 0.9):
+def lawson5_substeps(rho_dt, safety: float = 0.9) -> np.ndarray:
     """Sub-steps per point for a step whose (estimated) Jacobian spectral radius times ``dt``
     is ``rho_dt``: the least power of two ``m`` with ``rho_dt/m <= safety * 3.734``.  Powers of
     two group the points into few batches."""
@@ -51,7 +51,7 @@ def lawson5_substeps(rho_dt, safety: float = 0.9):
     return (2.0 ** np.ceil(np.log2(m) - 1e-12)).astype(np.int64)
 
 
-def lawson5_integrate(rhs, y0, m: int):
+def lawson5_integrate(rhs, y0, m: int) -> np.ndarray:
     """Integrate ``y' = rhs(s, y)`` over ``s in [0, 1]`` with ``m`` equal Lawson steps."""
     y = np.array(y0, dtype=float)
     hs = 1.0 / m
@@ -70,7 +70,7 @@ def lawson5_integrate(rhs, y0, m: int):
     return y
 
 
-def quadrature_rules(mesh, order: int):
+def quadrature_rules(mesh, order: int) -> dict[ngs.ET, ngs.IntegrationRule]:
     """The integration rules of ``IntegrationRuleSpace(mesh, order)``.
 
     1D meshes have no ``ET.SEGM`` entry in ``GetIntegrationRules()``; the Gauss rule of
@@ -90,7 +90,7 @@ def step_ratio(dt: float, tau: float) -> float:
     return dt / tau
 
 
-def bdf2_weights(dt: float, dt_prev: float):
+def bdf2_weights(dt: float, dt_prev: float) -> tuple[float, float, float]:
     """Variable-step BDF2: ``y'(t_n+1) ~ (alpha/dt) (y_n+1 - y*)`` with
     ``y* = ((1 + w) y_n - w^2/(1 + w) y_n-1) / alpha``, ``w = dt/dt_prev``,
     ``alpha = (1 + 2w)/(1 + w)``.  Returns ``(alpha, c_n, c_prev)`` with
@@ -151,7 +151,7 @@ class ViscousStrain:
         self.bdf2_fallback = 0
         self.reset()
 
-    def weights(self):
+    def weights(self) -> np.ndarray:
         """Quadrature weights (times the Jacobian) of the points, in the order of the space:
         ``int f dx = weights . f(points)``."""
         lf = ngs.LinearForm(self.scalar_space)
@@ -160,7 +160,7 @@ class ViscousStrain:
         return lf.vec.FV().NumPy().copy()
 
     # -- state -------------------------------------------------------------------------------
-    def reset(self):
+    def reset(self) -> None:
         """``Cv = I`` everywhere (the natural state)."""
         self.gf.Interpolate(self.kin.identity_components())
         for g in (self.gf_n, self.gf_prev):
@@ -194,16 +194,16 @@ class ViscousStrain:
         a = self.gf_base.vec.FV().NumPy().reshape(n + 1, -1)
         return (a[0] if n == 1 else a[:n]), a[n]
 
-    def set_base(self, gf):
+    def set_base(self, gf) -> None:
         """The base tensor := the viscous strain ``gf`` (the step ratio is kept)."""
         self._base_arrays()[0][...] = self._arrays(gf)
 
-    def accept(self):
+    def accept(self) -> None:
         """The current value becomes the start value of the next step."""
         self.gf_prev.vec.data = self.gf_n.vec
         self.gf_n.vec.data = self.gf.vec
 
-    def restore(self):
+    def restore(self) -> None:
         """Undo an update (a rejected step)."""
         self.gf.vec.data = self.gf_n.vec
 
@@ -212,7 +212,7 @@ class ViscousStrain:
         return a if self.kin.cv_components == 1 else a.reshape(self.kin.cv_components, -1)
 
     # -- step --------------------------------------------------------------------------------
-    def prepare(self, h: float, bdf2=None):
+    def prepare(self, h: float, bdf2=None) -> None:
         """Set base and step ratio for a step with ``h = dt/tau`` (0: frozen).
 
         ``bdf2 = (alpha, c_n, c_prev)`` from :func:`bdf2_weights` selects BDF2; ``None``
@@ -273,7 +273,7 @@ class ViscousStrain:
                               "sub-steps")
         return int(m_pt.max(initial=1))
 
-    def update_cf(self, C: Sym3, mode: str):
+    def update_cf(self, C: Sym3, mode: str) -> ngs.CoefficientFunction:
         """The stored components of the updated ``Cv`` as one CoefficientFunction of ``C`` and
         of the prepared base and step ratio (which it reads at evaluation time, so it can be
         built and compiled once): ``relaxed``: ``C``; ``evolve``: ``unimod(B + h C)``."""
@@ -284,7 +284,7 @@ class ViscousStrain:
                 energies.viscous_update(self.tensor_base(), C, self.h_q))
         raise ValueError(f"no update expression for viscous mode {mode!r}")
 
-    def update(self, C: Sym3, mode: str, cf=None):
+    def update(self, C: Sym3, mode: str, cf=None) -> None:
         """The viscous strain at the end of the step for the current strain ``C``:
         ``relaxed``: ``Cv = C``; ``frozen``: ``Cv = Cv_n``; otherwise
         ``Cv = unimod(B + h C)`` with the prepared base and step ratio.  ``cf``: the
@@ -294,7 +294,7 @@ class ViscousStrain:
             return
         self.gf.Interpolate(self.update_cf(C, mode) if cf is None else cf)
 
-    def update_arrays(self, C: Sym3, mode: str):
+    def update_arrays(self, C: Sym3, mode: str) -> None:
         """:meth:`update` from ``C`` as a :class:`Sym3` of numpy arrays, one value per point in
         the layout of the space: the same formulas on the stored point values instead of an
         interpolation of :meth:`update_cf`."""
@@ -310,7 +310,3 @@ class ViscousStrain:
             raise ValueError(f"no update for viscous mode {mode!r}")
         self._arrays(self.gf)[...] = self.kin.stored_array(T)
 
-    def set_to(self, C: Sym3):
-        """``Cv = C`` (relaxed state, e.g. after a quasi-static pre-stretch), also as ``Cv_n``."""
-        self.gf.Interpolate(self.kin.stored_components(C))
-        self.accept()

@@ -330,3 +330,25 @@ def test_a_changed_physical_constant_derives_the_material_anew():
     assert other.material.beta == pytest.approx(10.0) and other.material.chi == cfg.material.chi
     with pytest.raises(ParameterError, match="contradicts"):
         cfgio.changed(cfg, [("physical.mu_neq", "1 MPa"), ("material.beta", 5.0)])
+
+
+def test_parallel_runs_start_longest_first(tmp_path, monkeypatch):
+    """On Dask the runs start in the order of ``expected_cost``, largest first (here on one
+    in-process worker, so the start order is the execution order); the cost of a cutting run
+    grows with tau (1 + beta)."""
+    from distributed import Client, LocalCluster
+
+    from ngvpf import sweep as sw
+    assert sw.expected_cost(preset("cutting", beta=10, tau=3)) == pytest.approx(33.0)
+    assert sw.expected_cost(preset("cutting")) == 0.0
+    base = cfgio.load(_tiny(tmp_path))
+    cases = {f"s{s}": base.replace(loading=base.loading.replace(stretch=s))
+             for s in (1.5, 3.0, 2.0)}
+    monkeypatch.setattr(sw, "expected_cost", lambda c: c.loading.stretch)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        out = sw.run_many(cases, tmp_path / "store", client=client)
+    assert all(s["status"] == "ok" for s in out.values())
+    started = sorted(cases, key=lambda n: (tmp_path / "store" / n / "config.json")
+                     .stat().st_mtime_ns)
+    assert started == ["s3.0", "s2.0", "s1.5"]

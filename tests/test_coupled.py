@@ -32,7 +32,7 @@ def _one_step(chord_steps, pattern_rings=3, steps=1, maxit=None, trace=False, to
     step takes one or two iterations, too few to show what the tests here measure)."""
     # the global solver alone (no local solve first, which would take its iterations)
     p, m, _ = _prestretched(tol, local_radius=0.0)
-    c = m._coupled
+    c = m.coupled.newton
     c.chord_steps = chord_steps
     c.pattern_rings = pattern_rings
     c.trace = [] if trace else None
@@ -286,7 +286,7 @@ def test_quadratic_model_starts_from_the_last_active_set(monkeypatch):
     c.form.Apply(x, c.r)
     sl = slice(c.offset, c.offset + c.n_d)
     d, rd = x.FV().NumPy()[sl].copy(), c.r.FV().NumPy()[sl].copy()
-    lower, upper = m.d_n.vec.FV().NumPy().copy(), m._upper
+    lower, upper = m.d_n.vec.FV().NumPy().copy(), m.state.upper
     steps = []
     for guess in (second[-1][1:], (np.zeros_like(d, bool), np.zeros_like(d, bool))):
         c._work["factorisations"] = 0
@@ -349,7 +349,7 @@ def test_a_fallback_keeps_the_failed_coupled_solves_work():
     m.staggered_step(0.05)
     p.accept()
     p.set_load(ubar, theta=1.0)
-    c = m._coupled
+    c = m.coupled.newton
     c.maxit, c.chord_steps = 1, 0
     info = m.staggered_step(0.05, dt_prev=0.05)
     assert info.coupled_fallback and info.staggered > 0
@@ -454,7 +454,7 @@ def test_predictor_is_shortened_only_around_the_inverted_elements():
     from ngvpf.problems.base import LoadedProblem
 
     p, m, ubar = _prestretched(1e-8, 0.0)
-    tri, X, _ = m._p1_edges
+    tri, X = m.p1.tri, m.p1.X
     nv = len(X)
     free = np.array(list(m.V.FreeDofs()), dtype=bool)
     centre = 0.5 * (X.min(axis=0) + X.max(axis=0))

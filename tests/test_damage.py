@@ -1,4 +1,4 @@
-"""The bound-constrained damage step (MODEL.md sections 3, 4 and 7)."""
+"""The bound-constrained damage step (docs/model.md sections 3 and 4, docs/validation.md)."""
 import math
 
 import ngsolve as ngs
@@ -14,14 +14,14 @@ from ngvpf.params import Discretisation, Material, staggered_solver
 from ngvpf.solvers import SolverError, _csr, primal_dual_active_set
 
 
-def homogeneous_model(psi, chi=15.0):
+def homogeneous_model(psi, chi=15.0, time_scheme="euler"):
     """A bar held at the uniform stretch whose psi_eq is ``psi`` (beta = 0, no d boundary
     condition, so that d stays homogeneous)."""
     from scipy.optimize import brentq
     l = brentq(lambda l: 0.5 * (l * l + 2 / l - 3) - psi, 1.0, 100.0, xtol=1e-15)
     mesh = Make1DMesh(8)
     m = PhaseFieldModel(mesh, BarKinematics, Material(beta=0.0, chi=chi, tau=1.0, residual=0.0),
-                        Discretisation(), staggered_solver(),
+                        Discretisation(), staggered_solver(scheme={"time": time_scheme}),
                         u_dirichlet={"dirichlet": "left|right"})
     m.u.Set((l - 1.0) * ngs.x)
     m.u_n.vec.data = m.u.vec
@@ -145,9 +145,8 @@ def test_homogeneous_damage_bdf2_is_second_order():
     dts = np.array([0.1, 0.05, 0.025, 0.0125])
     errs = []
     for dt in dts:
-        m = homogeneous_model(psi, chi)
-        m.solver = m.solver.changed(scheme={"time": "bdf2"})
-        m.mode = "evolve"
+        m = homogeneous_model(psi, chi, "bdf2")
+        m.functional.mode = "evolve"        # the damage rate by BDF2, Cv still held
         for k in range(int(round(t_end / dt))):
             m.prepare_step(dt, None if k == 0 else dt)
             m.solve_d(m.d_n.vec.FV().NumPy().copy())

@@ -1,4 +1,4 @@
-"""Energies and the stresses derived from them (MODEL.md sections 2 and 7)."""
+"""Energies and the stresses derived from them (docs/model.md section 2, docs/validation.md)."""
 import math
 
 import ngsolve as ngs
@@ -93,9 +93,9 @@ def test_incremental_energy_limits_and_envelope(evaluate):
 
 
 def test_homogeneous_onset_limits():
-    """MODEL.md section 7: chi = 15, beta = 5; onset at psi = 3 chi/4 (consistent prefactor):
-    quasi-static (Cv = C) l = 5.010, instantaneous (Cv = I) l = 2.435; the printed prefactor
-    (chi -> chi/2) gives 3.703 and 1.964."""
+    """Known answer (docs/validation.md): chi = 15, beta = 5; onset at psi = 3 chi/4
+    (consistent prefactor): quasi-static (Cv = C) l = 5.010, instantaneous (Cv = I)
+    l = 2.435; the printed prefactor (chi -> chi/2) gives 3.703 and 1.964."""
     chi, beta = 15.0, 5.0
 
     def onset(chi_eff, neq):

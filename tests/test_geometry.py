@@ -22,8 +22,8 @@ def test_every_shipped_spec_loads_as_its_kind():
 
 
 def test_the_paper_specimen_is_the_dataclass_default():
-    # MODEL.md: [0, 40] x [0, 100], a0 = 10.  The dataclass defaults and the spec file say the
-    # same; this keeps them from drifting apart
+    # docs/model.md section 5: [0, 40] x [0, 100], a0 = 10.  The dataclass defaults and the
+    # spec file say the same; this keeps them from drifting apart
     # (the band excepted: the file meshes it in the rectangles of the default cutting runs)
     g = geometry_spec("pure_shear")
     band = ("band_mesh", "band_h_across")

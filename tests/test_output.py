@@ -105,14 +105,14 @@ def test_a_run_without_a_cpp_compiler_falls_back_with_one_warning(tmp_path, monk
     """``compile = "real"`` where the C++ compiler fails: the forms are compiled by NGSolve's
     expression compiler instead, with one warning that says so and by how much it is slower,
     and the summary records it; the results are those of ``compile = "fast"``."""
-    from ngvpf import model
+    from ngvpf.model import compiling
 
     def no_compiler(cf):
         raise RuntimeError("ngscxx: command not found")
     cfg = bar_relaxation(2.0, quick=True)
     cfg = cfg.replace(loading=cfg.loading.replace(hold_time=0.1),
                       solver=cfg.solver.changed(backend={"compile": "real"}))
-    monkeypatch.setattr(model, "_compile_cpp", no_compiler)
+    monkeypatch.setattr(compiling, "_compile_cpp", no_compiler)
     with caplog.at_level("WARNING", logger="ngvpf"):
         s = run(cfg, tmp_path / "real", threads=1).summary
     warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]

@@ -1,5 +1,5 @@
 """The paper's explicit viscous update: Lawson's fifth-order Runge-Kutta method on the flow
-rule (MODEL.md section 3), its step limit, and its use in a run (u-Cv alternation)."""
+rule (docs/model.md section 3), its step limit, and its use in a run (u-Cv alternation)."""
 import math
 
 import numpy as np

@@ -1,4 +1,5 @@
-"""The displacement problem against homogeneous analytic states (MODEL.md section 7)."""
+"""The displacement problem against homogeneous analytic states (docs/validation.md, checks
+with known answers)."""
 import math
 
 import ngsolve as ngs
@@ -57,7 +58,7 @@ def test_pure_shear_nominal_stress(square_mesh, mode, factor, order):
     z = ngs.GridFunction(m.V)
     z.Set((1.0, 0.0), definedon=square_mesh.Boundaries("right"))
     r = m.u.vec.CreateVector()
-    m.a_u.Apply(m.u.vec, r)
+    m.newton.form.Apply(m.u.vec, r)
     R = ngs.InnerProduct(r, z.vec)
     assert R == pytest.approx((1 + factor * beta) * (lam - lam ** -3), rel=1e-10)
     # the discrete solution is the homogeneous one
@@ -133,7 +134,7 @@ def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
     d_of = lambda t: 0.4 + 0.3 * t + 0.1 * t * t
     m.d_n.vec.FV().NumPy()[free] = d_of(0.0)
     m.d_prev.FV().NumPy()[free] = d_of(-1.0)
-    m._d_prev2[free] = d_of(-1.5)
+    m.state.d_prev2[free] = d_of(-1.5)
     for theta in (0.5, 1.0, 1.3):
         m.restore()
         m.predict_damage(theta, rho=0.5)
@@ -146,14 +147,14 @@ def test_quadratic_damage_predictor_is_exact_for_a_quadratic_history():
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.9)
     # a history levelling off (0, 0.3, 0.4): the quadratic falls (to -0.17 at theta 1), the
     # start stays at d_n
-    m._d_prev2[free] = 0.0
+    m.state.d_prev2[free] = 0.0
     m.d_prev.FV().NumPy()[free] = 0.3
     m.restore()
     m.predict_damage(1.0, rho=0.5)
     assert np.allclose(m.d.vec.FV().NumPy()[free], 0.4)
     m.d.vec.FV().NumPy()[free] = 0.45
     m.accept()
-    assert np.allclose(m._d_prev2[free], 0.3) and np.allclose(m.d_prev.FV().NumPy()[free], 0.4)
+    assert np.allclose(m.state.d_prev2[free], 0.3) and np.allclose(m.d_prev.FV().NumPy()[free], 0.4)
 
 
 def test_p1_jacobians_equal_the_interpolated_ones(square_mesh):
@@ -161,19 +162,19 @@ def test_p1_jacobians_equal_the_interpolated_ones(square_mesh):
     be the interpolated det F at every quadrature point of the triangle (constant there), for
     a smooth deformation and for one that inverts some triangles."""
     m = membrane_model(square_mesh, 0.0, 1)
-    assert m._p1_edges is not None
+    assert m.p1 is not None
     n_pts = len(m.cv.rules[ngs.TRIG])
     for scale in (0.3, 3.0):                  # 3.0 folds the square: some det F < 0
         g = ngs.GridFunction(m.V)
         g.Set((scale * ngs.sin(3 * ngs.x) * ngs.y, 0.2 * scale * ngs.x * ngs.x))
         fast = m.jacobians(g.vec)
-        m._ut.vec.data = g.vec
-        m._detF.Interpolate(ngs.Det(ngs.Id(2) + ngs.Grad(m._ut)))
-        slow = m._detF.vec.FV().NumPy().reshape(-1, n_pts)
+        detF = ngs.GridFunction(m.cv.scalar_space)
+        detF.Interpolate(ngs.Det(ngs.Id(2) + ngs.Grad(g)))
+        slow = detF.vec.FV().NumPy().reshape(-1, n_pts)
         assert np.allclose(slow, fast[:, None], rtol=1e-12, atol=1e-12)
         assert m.admissible(g.vec) == (scale == 0.3)
     # P2 keeps the interpolation (det F varies in a triangle)
-    assert membrane_model(square_mesh, 0.0, 2)._p1_edges is None
+    assert membrane_model(square_mesh, 0.0, 2).p1 is None
 
 
 @pytest.mark.parametrize("order", [1, 2])
@@ -182,7 +183,7 @@ def test_ledger_integrated_equals_the_point_sum(square_mesh, order):
     viscous strain's rule (checked at set-up on random point values); the energies must be
     the weighted point sums, here with Cv, Cv_n, d and u all non-trivial."""
     m = membrane_model(square_mesh, 5.0, order)
-    assert m._ledger_order == 2 * order
+    assert m.functional.ledger_order == 2 * order
     m.u.Set((0.3 * ngs.x * ngs.y, 0.1 * ngs.sin(ngs.x)))
     m.d.Set(0.4 * ngs.x * ngs.y)
     rng = np.random.default_rng(1)
@@ -190,7 +191,7 @@ def test_ledger_integrated_equals_the_point_sum(square_mesh, order):
         a = g.vec.FV().NumPy().reshape(3, -1)
         a[0], a[1], a[2] = rng.uniform(1, 1.2, a.shape[1]), rng.uniform(-.1, .1, a.shape[1]), 1.0
     fast = m.ledger_densities(0.01)
-    m._ledger_order = None
+    m.functional.ledger_order = None
     slow = m.ledger_densities(0.01)
     assert fast.keys() == slow.keys()
     for k in fast:

@@ -133,3 +133,48 @@ def test_prenotched_mesh_sequence():
     peaks = [r["peak_stress"] for r in sorted(rows, key=lambda r: -r["band_h"])]
     assert peaks == sorted(peaks, reverse=True)
     assert peaks[0] / peaks[-1] - 1.0 == pytest.approx(0.072, abs=1e-3)
+
+
+GRID = results.read_csv(ROOT / "grid_tau_beta.csv")
+DOCS = (ROOT.parent / "docs" / "validation.md").read_text()
+
+
+def test_the_grid_table_of_the_docs_is_the_data():
+    """The speed table of the (beta, tau) grid in docs/validation.md is grid_tau_beta.csv
+    rounded to the 3 decimals it shows; the elastic speed is the one quoted."""
+    speed = {(r["beta"], r["tau"]): r["steady_speed"] for r in GRID}
+    taus = sorted({t for _, t in speed if t > 0})
+    for beta in sorted({b for b, t in speed if t > 0}):
+        line = next(ln for ln in DOCS.splitlines() if ln.startswith(f"| beta = {beta:g} |"))
+        shown = [float(c) for c in line.strip("|").split("|")[1:]]
+        assert shown == [round(speed[(beta, t)], 3) for t in taus], beta
+    assert f"runs at {speed[(5.0, 0.0)]:.3f}" in DOCS
+
+
+def test_what_the_docs_say_of_the_grid():
+    """The claims of docs/validation.md on the grid: the speed falls with tau and with beta,
+    Gamma is eq. (25) within 1 % with balance errors below 1 %, and against the speed Gamma_f
+    rises and Gamma_v falls (an affine law above speed 0.9)."""
+    import numpy as np
+    assert all(r["status"] == "ok" and r["a_final"] > 90 for r in GRID)
+    speed = {(r["beta"], r["tau"]): r["steady_speed"] for r in GRID}
+    betas = sorted({b for b, t in speed if t > 0})
+    taus = sorted({t for _, t in speed if t > 0})
+    for b in betas:
+        row = [speed[(b, t)] for t in taus]
+        assert row == sorted(row, reverse=True) and row[0] < speed[(5.0, 0.0)], b
+    for t in taus:
+        col = [speed[(b, t)] for b in betas]
+        assert col == sorted(col, reverse=True), t
+    for r in GRID:
+        assert abs(r["tearing_energy"] / r["tearing_energy_analytic"] - 1) < 0.01, r["case"]
+        assert r["energy_balance_error"] < 0.01, r["case"]
+    v = np.array([r["steady_speed"] for r in GRID])
+    gf = np.array([r["tearing_energy_fracture"] for r in GRID])
+    gv = np.array([r["tearing_energy_viscous"] for r in GRID])
+    assert np.corrcoef(v, gf)[0, 1] > 0.99 and np.corrcoef(v, gv)[0, 1] < -0.99
+    fast = v > 0.9
+    slope, intercept = np.polyfit(v[fast], gf[fast], 1)
+    # the docs quote 8.3 + 6.8 v within 2.0 (one decimal each)
+    assert (round(intercept, 1), round(slope, 1)) == (8.3, 6.8)
+    assert np.abs(gf[fast] - (intercept + slope * v[fast])).max() < 2.0

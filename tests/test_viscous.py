@@ -1,4 +1,5 @@
-"""The viscous-strain update against the material-point ODE (MODEL.md sections 3 and 7)."""
+"""The viscous-strain update against the material-point ODE (docs/model.md section 3,
+docs/validation.md)."""
 import math
 
 import ngsolve as ngs
@@ -235,13 +236,13 @@ def test_numpy_update_equals_the_interpolated_one(square_mesh):
     m.prepare_step(0.3, 0.2)
     assert m.cv.bdf2_fallback == 0 and np.ptp(m.cv._base_arrays()[1]) > 1e-3
     for mode in ("evolve", "relaxed"):
-        C = m._point_strain()
-        assert m._numpy_cv is True
+        C = m.p1.point_strain(m.u.vec, m.kin, m.cv.scalar_space)
+        assert m.p1.points_by_triangle is True
         m.cv.update_arrays(C, mode)
         mine = m.cv.gf.vec.FV().NumPy().copy()
         m.cv.update(m.strain()[1], mode)
         ref = m.cv.gf.vec.FV().NumPy()
         assert np.ptp(ref) > 0.1                     # a non-trivial field
         assert np.max(np.abs(mine - ref)) < 1e-13 * np.max(np.abs(ref))
-    tri, X, _ = m._p1_edges
-    assert not m._points_by_triangle(tri[::-1], X, m._ref_edges_inv[::-1])
+    p1 = m.p1
+    assert not p1.stored_by_triangle(m.cv.scalar_space, p1.tri[::-1], p1.edges_inv[::-1])

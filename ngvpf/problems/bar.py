@@ -3,6 +3,7 @@ ends, a weak spot (modulus factor ``weak_factor``) of width ``weak_width`` at th
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import ngsolve as ngs
 import numpy as np
@@ -12,6 +13,9 @@ from ..kinematics import BarKinematics
 from ..model import PhaseFieldModel
 from ..params import BarGeometry, Discretisation, Material, Solver
 from .base import Case, LoadedProblem
+
+if TYPE_CHECKING:
+    from ..stepper import Phase
 
 
 class BarProblem(LoadedProblem):
@@ -41,7 +45,7 @@ class BarProblem(LoadedProblem):
         self._init_load()
 
     # -- boundary conditions -----------------------------------------------------------------
-    def set_d_boundary(self, value: float):
+    def set_d_boundary(self, value: float) -> None:
         raise ValueError("the bar has d = 0 at both ends; no prescribed damage ramp")
 
     # -- measurements ------------------------------------------------------------------------
@@ -55,7 +59,7 @@ class BarProblem(LoadedProblem):
         """Force at the right end (nominal stress, unit cross-section): the residual of the
         displacement energy at the loaded dof, from the last Newton solve (at the final state
         of the step)."""
-        return float(ngs.InnerProduct(self.model.newton.r, self.z.vec))
+        return float(ngs.InnerProduct(self.model.displacement_residual(), self.z.vec))
 
     def measure(self) -> dict:
         m = self.model
@@ -65,7 +69,7 @@ class BarProblem(LoadedProblem):
         return {"stretch": self.stretch(), "d_max": dmax,
                 "psi_max": psi, "yield": yield_fn}
 
-    def damage_profile(self):
+    def damage_profile(self) -> tuple[np.ndarray, np.ndarray]:
         """``(x, d)`` at the mesh vertices (P1 phase field), sorted by x."""
         x = np.array([v.point[0] for v in self.mesh.vertices])
         dv = self.model.d.vec.FV().NumPy()[: len(x)]
@@ -76,7 +80,7 @@ class BarProblem(LoadedProblem):
 # ---------------------------------------------------------------------------------------------
 # loading protocols and measurements of the bar studies
 # ---------------------------------------------------------------------------------------------
-def crossing(rows, key: str, level: float = 0.0):
+def crossing(rows, key: str, level: float = 0.0) -> tuple[int, float] | None:
     """First crossing of ``row[key]`` upwards through ``level``, linearly interpolated.
 
     Returns ``(i, s)``: the crossing lies between rows ``i - 1`` and ``i`` at fraction ``s``;
@@ -93,7 +97,7 @@ def interpolate_at(rows, i: int, s: float, key: str) -> float:
     return rows[i - 1][key] + s * (rows[i][key] - rows[i - 1][key])
 
 
-def relaxation_fit(t, P, P_inf, window=1.0 / math.e):
+def relaxation_fit(t, P, P_inf, window=1.0 / math.e) -> tuple[float, float, int]:
     """Apparent relaxation time of the start of a relaxation curve.
 
     Fits ``P - P_inf = A exp(-(t - t0)/tau_a)`` by least squares on ``log(P - P_inf)`` over the
@@ -126,7 +130,7 @@ class BarCase(Case):
                                   config.solver, mesh=mesh)
 
     # -- phases --------------------------------------------------------------------------------
-    def phases(self):
+    def phases(self) -> list[Phase]:
         from ..stepper import Phase
         ld, L = self.config.loading, self.config.geometry.length
         if ld.kind == "rate":
@@ -193,7 +197,7 @@ class BarCase(Case):
                         "apparent_time": tau_a / tv, "fit_points": n})
         return out
 
-    def write_outputs(self, stepper, out):
+    def write_outputs(self, stepper, out) -> None:
         from .. import results
         if self.config.loading.kind == "rate":
             x, d = self.problem.damage_profile()
@@ -206,7 +210,7 @@ def equilibrium_stress(stretch: float) -> float:
     return stretch - stretch ** -2
 
 
-def band_widths(x, d):
+def band_widths(x, d) -> dict[str, float]:
     """Widths of the damage pattern along the bar at rupture.
 
     ``d_far``: damage far from the band (median along the bar, homogeneous damage that

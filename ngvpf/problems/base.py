@@ -87,12 +87,12 @@ class LoadedProblem:
         u.data = self._u_start
         return 0.0
 
-    def accept(self):
+    def accept(self) -> None:
         self._u_prev.data = self.model.u_n.vec
         self.model.accept()
         self.ubar_prev, self.ubar_n = self.ubar_n, self.ubar
 
-    def restore(self):
+    def restore(self) -> None:
         self.model.restore()
         self.ubar = self.ubar_n
 
@@ -101,7 +101,7 @@ class LoadedProblem:
                 "u_prev": self._u_prev.FV().NumPy().copy(),
                 "d_prev": self.model.d_prev.FV().NumPy().copy()}
 
-    def set_state(self, state: dict):
+    def set_state(self, state: dict) -> None:
         self.ubar = self.ubar_n = state["ubar"]
         self.ubar_prev = state["ubar_prev"]
         self._u_prev.FV().NumPy()[:] = state["u_prev"]

@@ -1,6 +1,6 @@
 """The half pure-shear membrane of the paper's Section 5 and its two tests.
 
-Boundary conditions (MODEL.md section 5; the top and bottom ones are ours):
+Boundary conditions (docs/model.md section 5; the top and bottom ones are ours):
 
 * ``clamp`` (x = 0): ``u1 = -ubar`` (the clamp pulls to the left), ``u2 = 0``;
 * symmetry edge x = half_width (``crack`` and ``ligament``): ``u1 = 0``, ``u2`` free;
@@ -16,6 +16,7 @@ The full-width stretch is ``lambda = 1 + ubar/half_width``; the nominal stress i
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import ngsolve as ngs
 import numpy as np
@@ -26,6 +27,9 @@ from ..kinematics import MembraneKinematics
 from ..model import PhaseFieldModel
 from ..params import Discretisation, Material, MembraneGeometry, Solver
 from .base import Case, LoadedProblem
+
+if TYPE_CHECKING:
+    from ..stepper import Phase
 
 
 class MembraneProblem(LoadedProblem):
@@ -65,18 +69,18 @@ class MembraneProblem(LoadedProblem):
     def stretch(self) -> float:
         return 1.0 + self.ubar / self.geom.half_width
 
-    def set_d_boundary(self, value: float):
+    def set_d_boundary(self, value: float) -> None:
         dv = self.model.d.vec.FV().NumPy()
         dv[self.crack_dofs] = value
 
-    def accept(self):
+    def accept(self) -> None:
         super().accept()
         self.a_n = self.crack_tip()
 
     def state(self) -> dict:
         return {**super().state(), "a": self.a_n}
 
-    def set_state(self, state: dict):
+    def set_state(self, state: dict) -> None:
         super().set_state(state)
         self.a_n = state["a"]
 
@@ -88,7 +92,7 @@ class MembraneProblem(LoadedProblem):
 
     def reaction(self) -> float:
         """Clamp force in the pulling direction (from the last Newton residual)."""
-        return -float(ngs.InnerProduct(self.model.newton.r, self.z.vec))
+        return -float(ngs.InnerProduct(self.model.displacement_residual(), self.z.vec))
 
     def crack_tip(self) -> float:
         if not self.material.damage:
@@ -134,7 +138,7 @@ class CuttingCase(Case):
         self.a_stop = config.loading.a_stop if config.loading.a_stop is not None \
             else g.height - 5.0
 
-    def phases(self):
+    def phases(self) -> list[Phase]:
         from ..stepper import Phase
         ld = self.config.loading
         up = self.ubar_pre
@@ -157,7 +161,7 @@ class CuttingCase(Case):
                   stop=tip_reached, dt_start=self.config.solver.steps.dt0),
         ]
 
-    def begin_phase(self, index, stepper):
+    def begin_phase(self, index, stepper) -> None:
         if index == 2:
             e = self.problem.model.energies_now()
             stepper.ledger.start(e["E_stored"], e["E_frac"])
@@ -165,7 +169,7 @@ class CuttingCase(Case):
     def lambda_pre(self) -> float:
         return self.config.loading.lambda_pre
 
-    def crack_length(self, row):
+    def crack_length(self, row) -> float | None:
         return row["a"] if row is not None and row["phase"] == "propagation" else None
 
     def progress(self, row: dict) -> tuple[float, float, str]:
@@ -194,7 +198,7 @@ class CuttingCase(Case):
         return a_now - a_then < ld.arrest_length
 
     # -- results -----------------------------------------------------------------------------
-    def propagation_rows(self, history):
+    def propagation_rows(self, history) -> list[dict]:
         return [r for r in history if r["phase"] == "propagation"]
 
     def summarize(self, stepper) -> dict:
@@ -289,7 +293,7 @@ class PrenotchedCase(Case):
         self.ahead = np.flatnonzero(xy[:, 1] > g.crack_length + ld.onset_margin)
         self.peak = None          # (stress, row, field arrays) at the largest stress so far
 
-    def phases(self):
+    def phases(self) -> list[Phase]:
         from ..stepper import Phase
         ld, W = self.config.loading, self.config.geometry.half_width
 
@@ -301,11 +305,11 @@ class PrenotchedCase(Case):
                       load=lambda t: W * ld.lambdadot * t, d_boundary=lambda t: 1.0,
                       dt_limit=lambda t: ld.dlam_max / ld.lambdadot, stop=past_peak)]
 
-    def begin_phase(self, index, stepper):
+    def begin_phase(self, index, stepper) -> None:
         e = self.problem.model.energies_now()
         stepper.ledger.start(e["E_stored"], e["E_frac"])
 
-    def crack_length(self, row):
+    def crack_length(self, row) -> float | None:
         return None if row is None else row["a"]
 
     def progress(self, row: dict) -> tuple[float, float, str]:
@@ -317,13 +321,13 @@ class PrenotchedCase(Case):
         d = self.problem.model.d.vec.FV().NumPy()
         return {"d_ahead": float(np.max(d[self.ahead])) if self.ahead.size else 0.0}
 
-    def state(self):
+    def state(self) -> dict:
         return {"peak": self.peak}
 
-    def set_state(self, state):
+    def set_state(self, state) -> None:
         self.peak = state["peak"]
 
-    def on_step(self, row, stepper):
+    def on_step(self, row, stepper) -> None:
         if self.peak is None or row["stress"] > self.peak[0]:
             m = self.problem.model
             self.peak = (row["stress"], dict(row),
@@ -366,7 +370,7 @@ class PrenotchedCase(Case):
         out["a_final"] = h[-1]["a"]
         return out
 
-    def peak_profiles(self, n=201):
+    def peak_profiles(self, n=201) -> dict | None:
         """``P, P_eq, P_neq`` (e1 x e1) on the symmetry edge ahead of the tip, at the peak."""
         from .. import fields
         if self.peak is None:
@@ -384,7 +388,7 @@ class PrenotchedCase(Case):
         vals = {k: np.array([f[k](p.mesh(x, y)) for y in ys]) for k in ("P", "P_eq", "P_neq")}
         return {"y": ys, "s": ys - a, **vals, "a": a, "stretch": self.peak[1]["stretch"]}
 
-    def write_outputs(self, stepper, out):
+    def write_outputs(self, stepper, out) -> None:
         from .. import results
         h = stepper.history
         results.write_columns(out / "stress_stretch.csv", stretch=[r["stretch"] for r in h],

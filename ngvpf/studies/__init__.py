@@ -10,6 +10,8 @@ axes, run through the sweep machinery, and a report (tables, figures, ``summary.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ._common import Axis, Study, replot_study, run_study
 from .bar import RELAXATION, RUPTURE, bar_relaxation, bar_rupture
 from .cutting import STUDY as CUTTING
@@ -19,6 +21,9 @@ from .cutting_fields import STUDY as CUTTING_FIELDS
 from .cutting_prestretch import STUDY as CUTTING_PRESTRETCH
 from .cutting_tau_beta import STUDY as CUTTING_TAU_BETA
 from .prenotched import TAU01, TAU100, prenotched_tau01, prenotched_tau100
+
+if TYPE_CHECKING:
+    from ..params import BarRun, CuttingRun, PrenotchedRun
 
 #: name -> (preset function, what it is, the studies that use it)
 PRESETS = {
@@ -46,7 +51,7 @@ STUDIES = {s.name: s for s in (RELAXATION, RUPTURE, CUTTING, CUTTING_TAU_BETA,
                                TAU100)}
 
 
-def preset(name: str, quick: bool = False, **params):
+def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | PrenotchedRun:
     """The run configuration of the preset ``name`` (:data:`PRESETS`) with ``params`` (the
     preset function's arguments, e.g. ``tau=0.1``)."""
     if name not in PRESETS:

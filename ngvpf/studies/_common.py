@@ -140,6 +140,8 @@ def run_study(study: Study, out: Path, *, quick: bool = False, axes: Mapping | N
             "cases": {n: summaries.get(n, {}).get("run_dir") for n in cases}})
     summary = study.report(out, root, cases, summaries, quick, **ax)
     if not study.single:
+        stopped = [n for n, s in summaries.items() if s.get("status") == "interrupted"]
+        summary = {**summary, "interrupted": stopped}
         results.write_json(out / "summary.json", {"study": study.name, "quick": quick,
                                                   **summary})
         LOG.info(f"{study.name}: summary -> {out / 'summary.json'}")

@@ -72,7 +72,7 @@ def cell_plane(cells) -> dict:
     return {"inside": inside, "fit": fit, "why": None}
 
 
-def window(quick=False):
+def window(quick=False) -> tuple[float, float]:
     """The common window of the mean speeds: inside the steady phase of the full-size runs
     (it starts at a = 27-31 on the finest band); the reduced specimen has no steady phase."""
     return (12.0, 20.0) if quick else (31.0, 65.0)
