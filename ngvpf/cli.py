@@ -7,6 +7,7 @@
     ngvpf sweep CONFIG --grid KEY=V1,V2 ...       a grid of runs, in parallel on Dask
     ngvpf study NAME [--quick] [--jobs N]         a study of the paper, with its figures
     ngvpf plot DIR                                the figures of a run, sweep or study
+    ngvpf view DIR [--snapshot NAME ...]          interactive pages of a run's fields, offline
 
 ``ngvpf COMMAND --help`` gives every option with its default and unit.  Exit status: 0 done,
 1 a run failed, 2 bad input or an unusable directory, 3 interrupted (a signal or a STOP file;
@@ -349,6 +350,20 @@ def cmd_plot(args) -> int:
                          f"(study.json)")
 
 
+def cmd_view(args) -> int:
+    from . import views
+    if args.list:
+        for name, t in views.snapshots(args.dir):
+            print(f"{name}\tt = {t:g}")
+        return 0
+    names = args.snapshot or None
+    fields = [f for item in args.fields for f in item.split(",") if f] if args.fields else None
+    files = views.write_views(args.dir, names, fields, args.out)
+    for f in files:
+        LOG.info(f"-> {f} ({f.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from .studies import STUDIES
@@ -444,6 +459,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sweep: the summary value to plot against the grid (default: "
                         "steady_speed, peak_stress or onset_stretch, whichever is there)")
     q.set_defaults(func=cmd_plot)
+
+    q = _parser(sub, "view", "interactive pages of a run's field snapshots (webgui, offline)",
+                "Write one self-contained HTML page per field snapshot of a run (read from "
+                "DIR/fields/*.vtu) into DIR/views: each field on the reference membrane and the "
+                "deformed membrane coloured by the damage, or the bar's profiles.  The pages "
+                "carry their script and data: they open offline in any browser and can be "
+                "sent as one file.")
+    q.add_argument("dir", help="a run directory")
+    q.add_argument("--snapshot", action="append", default=[], metavar="NAME",
+                   help="a snapshot (repeatable; 'all' for every one; default: the last; see "
+                        "--list)")
+    q.add_argument("--fields", action="append", default=[], metavar="F1,F2",
+                   help="the fields to draw (default: d, stretch, P, P_eq, P_neq, psi_neq, "
+                        "udot, where not zero)")
+    q.add_argument("--out", type=Path, default=None, help="directory of the pages (default "
+                                                          "DIR/views)")
+    q.add_argument("--list", action="store_true", help="list the snapshots and their times")
+    q.set_defaults(func=cmd_view)
     return p
 
 

@@ -16,8 +16,8 @@ from . import measure
 from .results import save_figure
 
 
-def _subplots(*args, figsize=None, **kw):
-    fig = Figure(figsize=figsize)
+def _subplots(*args, figsize=None, layout=None, **kw):
+    fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplots(*args, **kw)
 
 
@@ -144,10 +144,11 @@ def membrane_fields(data: dict, a: float, half_width: float, path=None, title: s
     """Contour plots of snapshot fields in a window ``crop = (width, height)`` around the tip
     (the paper shows 10 x 25), the tip at 60 % of the height.  A field that is zero to
     round-off (``P_neq`` and ``psi_neq`` of an elastic run, about 1e-13) carries no
-    information and gets no panel."""
+    information and gets no panel.  The layout is constrained, so that no colour bar covers
+    the labels of its neighbour."""
     tr, x0, y0, h = _tip_window(data, a, half_width, crop)
     names = [n for n in names if n in data and not _round_off(data[n])]
-    fig, axes = _subplots(1, len(names), figsize=(2.6 * len(names), 5))
+    fig, axes = _subplots(1, len(names), figsize=(2.6 * len(names), 5), layout="constrained")
     for ax, n in zip(np.atleast_1d(axes), names):
         c = ax.tripcolor(tr, data[n], shading="gouraud", cmap="viridis")
         ax.set_xlim(x0, half_width), ax.set_ylim(y0, y0 + h)
@@ -275,14 +276,20 @@ def tearing_vs_prestretch(rows, path=None) -> Figure:
 
 
 def field_panels(panels, names, half_width, path=None, crop=(10.0, 25.0)) -> Figure:
-    """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip."""
+    """Rows of snapshots (one per case), columns the fields ``names``, cropped around the tip.
+    A field that is zero to round-off in a case (the viscous fields of an elastic run) is
+    written as such instead of drawn as noise; the layout is constrained."""
     n = len(panels)
-    fig, axes = _subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False)
+    fig, axes = _subplots(n, len(names), figsize=(2.6 * len(names), 4.2 * n), squeeze=False,
+                          layout="constrained")
     for i, (label, data) in enumerate(panels):
         for j, name in enumerate(names):
             ax = axes[i, j]
-            if data is None or name not in data:
-                ax.text(0.5, 0.5, "no snapshot", ha="center", transform=ax.transAxes)
+            empty = ("no snapshot" if data is None or name not in data
+                     else "zero (round-off)" if _round_off(data[name]) else None)
+            if empty:
+                ax.text(0.5, 0.5, f"{FIELD_LABELS.get(name, name)}: {empty}\n{label}",
+                        ha="center", va="center", fontsize=7, transform=ax.transAxes)
                 ax.set_axis_off()
                 continue
             tr, x0, y0, h = _tip_window(data, float(data["a"]), half_width, crop)

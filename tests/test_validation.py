@@ -178,3 +178,37 @@ def test_what_the_docs_say_of_the_grid():
     # the docs quote 8.3 + 6.8 v within 2.0 (one decimal each)
     assert (round(intercept, 1), round(slope, 1)) == (8.3, 6.8)
     assert np.abs(gf[fast] - (intercept + slope * v[fast])).max() < 2.0
+
+
+def _makespan(walls, workers=2):
+    """The end of a list schedule: each run, in the given order, to the first free worker."""
+    ends = [0.0] * workers
+    for w in walls:
+        ends[ends.index(min(ends))] += w
+    return max(ends)
+
+
+def test_the_sweep_timing_of_the_docs_is_the_data():
+    """docs/performance.md's table of the grid's wall times is bench_sweep_grid.json, and its
+    longest-first row is the list schedule of the measured runs in the order of
+    ``ngvpf.sweep.expected_cost``; the grid's order scheduled the same way is the measured
+    parallel wall time within 2 % (what the schedule leaves out: starting the workers)."""
+    from ngvpf.studies import STUDIES
+    from ngvpf.sweep import expected_cost
+    perf = (ROOT.parent / "docs" / "performance.md").read_text()
+    data = json.loads((ROOT / "bench_sweep_grid.json").read_text())
+    par, ser = data["cases"]["parallel"], data["cases"]["serial"]
+    wall = {k: v["wall_time_s"] for k, v in par.items()}
+    serial_sum = sum(v["wall_time_s"] for v in ser.values())
+    assert f"| {data['wall_s']['serial']:.0f} s | {serial_sum:.0f} s |" in perf
+    assert f"| {data['wall_s']['parallel']:.0f} s | {sum(wall.values()):.0f} s |" in perf
+    study = STUDIES["cutting_tau_beta"]
+    cases = study.cases(False, {}, **{a.name: a.full for a in study.axes})
+    assert sorted(cases) == sorted(wall)
+    first = sorted(wall, key=lambda k: -expected_cost(cases[k]))
+    longest_first = _makespan([wall[k] for k in first])
+    assert f"| {longest_first:.0f} s, a schedule of the same runs |" in perf
+    in_order = _makespan(list(wall.values()))
+    assert in_order == pytest.approx(data["wall_s"]["parallel"], rel=0.02)
+    assert f"gives {in_order:.0f} s against the" in perf
+    assert f"x{data['wall_s']['serial'] / longest_first:.2f} on one after another" in perf
