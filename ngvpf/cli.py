@@ -8,6 +8,7 @@
     ngvpf study NAME [--quick] [--jobs N]         a study of the paper, with its figures
     ngvpf plot DIR                                the figures of a run, sweep or study
     ngvpf view DIR [--snapshot NAME ...]          interactive pages of a run's fields, offline
+    ngvpf point LOADING [--material klp] ...      a homogeneous material-point history (CSV)
 
 ``ngvpf COMMAND --help`` gives every option with its default and unit.  Exit status: 0 done,
 1 a run failed, 2 bad input or an unusable directory, 3 interrupted (a signal or a STOP file;
@@ -364,6 +365,46 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_point(args) -> int:
+    """``ngvpf point LOADING``: a homogeneous history of a material point as CSV."""
+    import csv
+
+    from .materials import point
+    from .materials.klp import KLPMaterial
+    from .params import Material
+    from .results import read_csv, write_columns
+    from .solvers import SolverError
+    values = {k.removeprefix("material."): v for k, v in _overrides(args)}
+    mat = (KLPMaterial if args.material == "klp" else Material).from_dict(values)
+    if args.history:
+        rows = read_csv(Path(args.history))
+        if not rows or "t" not in rows[0] or "lambda" not in rows[0]:
+            raise ParameterError(f"{args.history}: expected a CSV with the columns t, lambda")
+        t = [r["t"] for r in rows]
+        lam = [r["lambda"] for r in rows]
+        how = dict(stretch=lam, t=t, dt=args.dt)
+    else:
+        how = dict(stretch=point.triangle(args.lambda_max, args.t_ramp), dt=args.dt,
+                   t_end=2.0 * args.t_ramp)
+    try:
+        h = point.homogeneous(mat, args.loading, **how)
+    except SolverError as err:
+        LOG.error(f"point {args.loading}: {err}")
+        return 1
+    cols = h.columns()
+    if args.out:
+        write_columns(Path(args.out), **cols)
+        LOG.info(f"point {args.loading}: {h.t.size - 1} steps, peak sigma11 "
+                 f"{max(cols['sigma11'], key=abs):.6g} -> {args.out}")
+    else:
+        w = csv.writer(sys.stdout, lineterminator="\n")
+        w.writerow(list(cols))
+        for i in range(h.t.size):
+            w.writerow([repr(float(v[i])) if k != "iterations" else int(v[i])
+                        for k, v in cols.items()])
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from .studies import STUDIES
@@ -477,6 +518,31 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "DIR/views)")
     q.add_argument("--list", action="store_true", help="list the snapshots and their times")
     q.set_defaults(func=cmd_view)
+
+    q = _parser(sub, "point", "a homogeneous history of a material point (CSV)",
+                "The history of one incompressible material point under uniaxial tension, pure "
+                "shear or equibiaxial tension (docs/materials.md): the stretch goes 1 -> "
+                "LAMBDA_MAX -> 1 linearly over 2 T_RAMP, or follows --history.  Columns: t, "
+                "the principal stretches, the Cauchy stress and its equilibrium part, psi_eq, "
+                "psi_neq, the diagonal of Cv, the Newton iterations of each step.")
+    q.add_argument("loading", choices=("uniaxial", "pure_shear", "equibiaxial"),
+                   help="the homogeneous deformation (stretched along axis 1)")
+    q.add_argument("--material", choices=("klp", "gaussian"), default="klp",
+                   help="klp: Kumar-Lopez-Pamies (VHB 4910 constants unless --set, MPa and s); "
+                        "gaussian: the model's own (dimensionless, --set beta=, tau=)")
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a material parameter, e.g. --set mu1=\"13.54 kPa\" or --set "
+                        "tau=0.5 (repeatable)")
+    q.add_argument("--lambda-max", type=float, default=3.0, help="the largest stretch")
+    q.add_argument("--t-ramp", type=float, default=40.0,
+                   help="the time of the rise (and of the return), s for klp")
+    q.add_argument("--history", default=None, metavar="CSV",
+                   help="a stretch history instead: a CSV with the columns t, lambda")
+    q.add_argument("--dt", type=float, default=0.05,
+                   help="the largest time step (with --history each interval is cut into "
+                        "equal steps no longer than this)")
+    q.add_argument("--out", default=None, help="write the CSV here (default: stdout)")
+    q.set_defaults(func=cmd_point)
     return p
 
 

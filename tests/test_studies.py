@@ -37,6 +37,7 @@ SMALLEST = {
     "cutting_convergence": ["--only", "quick_lam2_beta5_tau0", "--set", "loading.a_stop=6"],
     "prenotched_tau01": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
     "prenotched_tau100": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
+    "klp_homogeneous": ["--levels", "3"],
 }
 #: the report files of each study
 REPORTS = {
@@ -49,6 +50,7 @@ REPORTS = {
     "cutting_convergence": ["convergence.csv"],
     "prenotched_tau01": ["stress_stretch_tau0.1.png", "powers_tau0.1.png", "prenotched.csv"],
     "prenotched_tau100": ["stress_stretch_tau100.png", "prenotched.csv"],
+    "klp_homogeneous": ["klp_homogeneous.png", "convergence.csv"],
 }
 
 

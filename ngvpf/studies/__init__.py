@@ -20,6 +20,7 @@ from .cutting_convergence import STUDY as CUTTING_CONVERGENCE
 from .cutting_fields import STUDY as CUTTING_FIELDS
 from .cutting_prestretch import STUDY as CUTTING_PRESTRETCH
 from .cutting_tau_beta import STUDY as CUTTING_TAU_BETA
+from .klp_homogeneous import STUDY as KLP_HOMOGENEOUS
 from .prenotched import TAU01, TAU100, prenotched_tau01, prenotched_tau100
 
 if TYPE_CHECKING:
@@ -49,6 +50,8 @@ PRESETS = {
 STUDIES = {s.name: s for s in (RELAXATION, RUPTURE, CUTTING, CUTTING_TAU_BETA,
                                CUTTING_PRESTRETCH, CUTTING_FIELDS, CUTTING_CONVERGENCE, TAU01,
                                TAU100)}
+#: not of the paper: material-point histories of the Kumar-Lopez-Pamies material (no runs)
+STUDIES[KLP_HOMOGENEOUS.name] = KLP_HOMOGENEOUS
 
 
 def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | PrenotchedRun:
