@@ -258,6 +258,31 @@ def test_quick_cutting_regression():
 
 
 @pytest.mark.slow
+def test_quick_cutting_regression_with_quadratic_displacements():
+    """The reduced cutting run of :func:`test_quick_cutting_regression` with displacements of
+    order 2 on the same band runs to its end.  The gold values are this configuration's.  P2
+    on netgen's band h 0.25 is closer to the mesh limit of the speed than P1 (full size: 8 %
+    below it against 21 %, validation/cutting_speeds.csv), so its crack is faster: over a in
+    [15, 19] by 1.22 times here, asserted in [1.1, 1.35]."""
+    from ngvpf.runner import run
+
+    res = run(cutting(beta=5.0, tau=0.0, quick=True, order=2), None)
+    s, h = res.summary, res.history
+    assert s["status"] == "ok" and s["reached_a_stop"]
+    t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
+    # regression: 1e-6 relative covers round-off differences between machines only
+    assert t15 == pytest.approx(11.328211, rel=1e-6)
+    assert t19 == pytest.approx(13.611199, rel=1e-6)
+    assert 1.1 < (17.133930 - 14.350928) / (t19 - t15) < 1.35
+    # Gamma of eq. (25) (22.5) within 3 % (measured 2.2 % low: the crack still accelerates
+    # in this short specimen, faster than with P1)
+    rows = [r for r in h if r["phase"] == "propagation" and 10 <= r["a"] <= 19]
+    gam = -np.polyfit([r["a"] for r in rows], [r["E_stored"] for r in rows], 1)[0]
+    assert gam == pytest.approx(measure.tearing_energy_analytic(2.0, 20.0), rel=3e-2)
+    assert s["energy_balance_error"] < 0.01
+
+
+@pytest.mark.slow
 def test_fixed_step_returns_to_its_dt_after_a_cut(monkeypatch):
     """A fixed-step run (``cutting(dt=...)``, the paper-like discretisation) keeps its
     step: a step that fails is cut, and the following ones grow back to dt.  (With no growth
