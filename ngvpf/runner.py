@@ -46,7 +46,7 @@ from .progress import LOG, RunProgress, log_to_file
 from .stepper import StepFailure, Stepper
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
     from .problems.bar import BarCase
     from .problems.membrane import CuttingCase, PrenotchedCase
@@ -410,29 +410,39 @@ def run(config, out=None, *, overwrite=False, resume=False, checkpoint_every=200
 
 
 @contextlib.contextmanager
-def stop_on_signals(r: Run) -> Iterator[None]:
-    """SIGTERM and SIGINT end the run ``r`` after its current step (``r.stop_reason``); a second
-    one stops the process at once.  Only in the main thread (where Python delivers signals);
+def on_signals(first: Callable[[str], None]) -> Iterator[None]:
+    """While in the block, the first SIGTERM or SIGINT calls ``first(name)`` (which asks the
+    work to end after its current step); a second one stops the process at once, as that
+    signal's default would.  Only in the main thread (where Python delivers signals);
     elsewhere, e.g. in a Dask worker's thread, the stop files do the same."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    signalled = []
 
     def handler(signum, frame):
-        name = signal.Signals(signum).name
-        if r.stop_reason is not None:             # the second one: at once
+        if signalled:                              # the second one: at once
             signal.signal(signum, signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
-        r.stop_reason = f"{name} received"
-        LOG.warning(f"{name}: the run ends after its current step, with a checkpoint (a "
-                    f"second {name} stops it at once)")
+        signalled.append(signum)
+        first(signal.Signals(signum).name)
     old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def stop_on_signals(r: Run) -> contextlib.AbstractContextManager:
+    """SIGTERM and SIGINT end the run ``r`` after its current step (``r.stop_reason``); a second
+    one stops the process at once (:func:`on_signals`)."""
+    def first(name):
+        r.stop_reason = f"{name} received"
+        LOG.warning(f"{name}: the run ends after its current step, with a checkpoint (a "
+                    f"second {name} stops it at once)")
+    return on_signals(first)
 
 
 def ngsolve_threads() -> int:

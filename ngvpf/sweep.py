@@ -199,37 +199,18 @@ def _task(config_dict: dict, run_dir: str, threads: int, overwrite: bool, name: 
                         checkpoint_seconds=checkpoint_seconds, stop_root=True)
 
 
-@contextmanager
 def _signals_stop(root: Path):
     """In the main thread: SIGTERM and SIGINT write ``root/STOP`` (the runs end after their
     current step, no further one starts); a second signal stops at once."""
-    import signal
-    import threading
-
-    from .runner import STOP_FILE
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    from .runner import STOP_FILE, on_signals
     stop = Path(root) / STOP_FILE
-    state = {"signalled": False}
 
-    def handler(signum, frame):
-        name = signal.Signals(signum).name
-        if state["signalled"]:
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-            return
-        state["signalled"] = True
+    def first(name):
         stop.parent.mkdir(parents=True, exist_ok=True)
         stop.write_text(f"{name}\n")
         LOG.warning(f"{name}: the runs end after their current step and no further one "
                     f"starts (a second {name} stops at once)")
-    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    return on_signals(first)
 
 
 # ---------------------------------------------------------------------------------------------
