@@ -73,12 +73,15 @@ def page(scenes, title: str = "ngvpf", height: str = "100vh", note: str = "") ->
     the page); the webgui script is inlined once."""
     scenes = list(scenes)
     alone = len(scenes) == 1 and not scenes[0][0]
-    boxes, inits = [], []
+    boxes, defs, inits, seen = [], [], [], {}
     for i, (heading, data) in enumerate(scenes):
         h = "" if alone else f"<h2>{html.escape(heading)}</h2>\n"
         boxes.append(f'<section>{h}<div class="scene" id="scene{i}"></div></section>')
-        inits.append(f"new webgui.Scene().init(document.getElementById('scene{i}'), "
-                     f"{json.dumps(data)}, {{preserveDrawingBuffer: true}});")
+        data, merges = _share_positions(data, i, seen)
+        defs.append(f"const D{i} = {json.dumps(data)};\n{merges}")
+        inits.append(f"new webgui.Scene().init(document.getElementById('scene{i}'), D{i}, "
+                     "{preserveDrawingBuffer: true});")
+    inits = defs + inits           # every scene's data complete before any scene reads its own
     style = ("body{margin:0;font-family:sans-serif}"
              + (f".scene{{width:100%;height:{height}}}" if alone else
                 "h1{font-size:1.2em;margin:0.5em}h2{font-size:1em;margin:0.8em 0.5em 0.2em}"
@@ -91,7 +94,55 @@ def page(scenes, title: str = "ngvpf", height: str = "100vh", note: str = "") ->
     return (f"<!DOCTYPE html>\n<html>\n<head>\n<meta charset=\"utf-8\">\n"
             f"<title>{html.escape(title)}</title>\n<style>{style}</style>\n</head>\n<body>\n"
             f"{head}{chr(10).join(boxes)}\n<script>{script}</script>\n"
-            f"<script>\n{chr(10).join(inits)}\n</script>\n</body>\n</html>\n")
+            f"<script>\n{_MERGE_JS}{chr(10).join(inits)}\n</script>\n</body>\n</html>\n")
+
+
+#: the page's decoder of :func:`_share_positions`: the points of scene ``j`` with the values of
+#: this scene put into their fourth components, as the base64 float32 array webgui reads
+_MERGE_JS = """function ngvpfMerge(points, values) {
+  const dec = (s) => { const b = atob(s), u = new Uint8Array(b.length);
+    for (let i = 0; i < b.length; i++) u[i] = b.charCodeAt(i);
+    return new Float32Array(u.buffer); };
+  const out = dec(points), v = dec(values);
+  for (let i = 0; i < v.length; i++) out[4 * i + 3] = v[i];
+  const u = new Uint8Array(out.buffer); let s = "";
+  for (let i = 0; i < u.length; i += 32768)
+    s += String.fromCharCode.apply(null, u.subarray(i, i + 32768));
+  return btoa(s);
+}
+"""
+
+#: the parts of webgui's render data that hold points (x, y, z, value) as float32 quadruples
+_POINT_KEYS = ("Bezier_points", "Bezier_trig_points")
+
+
+def _share_positions(data: dict, i: int, seen: dict) -> tuple[dict, str]:
+    """``data`` of scene ``i`` with every point array whose positions an earlier scene already
+    holds (the same mesh and configuration, another field) reduced to its values, and the
+    JavaScript that puts the positions back (:data:`_MERGE_JS`); ``seen`` maps the positions
+    of the arrays met so far to their place.  A page of several fields on one membrane is
+    about a third of its size so."""
+    import base64
+    data, merges = dict(data), []
+    for key in _POINT_KEYS:
+        arrays = data.get(key)
+        if not isinstance(arrays, list):
+            continue
+        arrays = list(arrays)
+        for n, text in enumerate(arrays):
+            a = np.frombuffer(base64.b64decode(text), dtype=np.float32)
+            if a.size % 4:
+                continue
+            a = a.reshape(-1, 4)
+            where = seen.setdefault(a[:, :3].tobytes(), (i, key, n))
+            if where[0] == i:
+                continue
+            arrays[n] = base64.b64encode(np.ascontiguousarray(a[:, 3]).tobytes()).decode()
+            j, k, m = where
+            merges.append(f"D{i}[{json.dumps(key)}][{n}] = ngvpfMerge("
+                          f"D{j}[{json.dumps(k)}][{m}], D{i}[{json.dumps(key)}][{n}]);\n")
+        data[key] = arrays
+    return data, "".join(merges)
 
 
 class View:

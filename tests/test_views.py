@@ -60,6 +60,36 @@ def test_a_page_carries_its_script_and_loads_nothing(square_mesh):
     assert body.count("</script>") == 2
 
 
+def _two_fields(square_mesh):
+    V = ngs.H1(square_mesh, order=1)
+    f, g = ngs.GridFunction(V), ngs.GridFunction(V)
+    f.Set(ngs.x)
+    g.Set(ngs.y * ngs.y)
+    return [("x", views.scene_data(f, square_mesh, "x")),
+            ("y^2", views.scene_data(g, square_mesh, "y^2"))]
+
+
+def test_scenes_of_one_mesh_share_their_points(square_mesh):
+    """The second field on the same mesh keeps only its values; the positions of the first
+    and these values give back its arrays exactly."""
+    import base64
+    scenes = _two_fields(square_mesh)
+    seen = {}
+    first, js0 = views._share_positions(scenes[0][1], 0, seen)
+    second, js1 = views._share_positions(scenes[1][1], 1, seen)
+    assert first == scenes[0][1] and js0 == ""
+    dec = (lambda t: np.frombuffer(base64.b64decode(t), dtype=np.float32))
+    for key in views._POINT_KEYS:
+        for n, text in enumerate(scenes[1][1][key]):
+            full = dec(text).reshape(-1, 4)
+            np.testing.assert_array_equal(dec(second[key][n]), full[:, 3])
+            np.testing.assert_array_equal(dec(first[key][n]).reshape(-1, 4)[:, :3], full[:, :3])
+            assert f"D1[{json.dumps(key)}][{n}] = ngvpfMerge(D0" in js1
+    # the second scene adds less than half its own data to the page
+    added = len(views.page(scenes)) - len(views.page(scenes[:1]))
+    assert added < 0.5 * len(json.dumps(scenes[1][1]))
+
+
 def test_view_says_what_is_missing(tmp_path, capsys):
     assert main(["view", str(tmp_path)]) == 2
     assert "no field snapshots" in capsys.readouterr().err
@@ -198,6 +228,21 @@ def _check_damage_scene(img, deformed: bool, crack=_top_colour):
         assert rr.max() - rr.min() > 0.2 * (y1 - y0)
 
 
+def test_a_page_puts_the_shared_points_back_in_the_browser(square_mesh, browser, tmp_path):
+    """In the browser, the second scene's arrays after the page's merge are the ones webgui
+    computed for it."""
+    scenes = _two_fields(square_mesh)
+    f = tmp_path / "two.html"
+    f.write_text(views.page(scenes, title="two"))
+    ctx = browser.new_context(offline=True)
+    page = ctx.new_page()
+    page.goto(f.as_uri())
+    page.wait_for_selector("#scene1 canvas", state="attached", timeout=30_000)
+    for key in views._POINT_KEYS:
+        assert page.evaluate(f"D1[{json.dumps(key)}]") == scenes[1][1][key]
+    ctx.close()
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     """A finished quick viscous cutting run (crack grown from 5 to 9)."""
@@ -229,7 +274,7 @@ def test_ngvpf_view_pages_render_offline(quick_run, browser, capsys):
         assert _coloured(img[80:]).mean() > 0.05, "a blank field scene"
     # the scenes hold the snapshot's data: the damage scene's colour range is that of d
     grid = views.read_vtu(quick_run / "fields" / "final.vtu")
-    first = text.split("new webgui.Scene().init(document.getElementById('scene0'), ", 1)[1]
+    first = text.split("const D0 = ", 1)[1]
     data = json.JSONDecoder().raw_decode(first)[0]
     assert data["funcmin"] == pytest.approx(float(grid["fields"]["d"].min()), abs=1e-6)
     assert data["funcmax"] == pytest.approx(float(grid["fields"]["d"].max()), abs=1e-6)
