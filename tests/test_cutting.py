@@ -260,10 +260,12 @@ def test_quick_cutting_regression():
 @pytest.mark.slow
 def test_quick_cutting_regression_with_quadratic_displacements():
     """The reduced cutting run of :func:`test_quick_cutting_regression` with displacements of
-    order 2 on the same band runs to its end.  The gold values are this configuration's.  P2
-    on netgen's band h 0.25 is closer to the mesh limit of the speed than P1 (full size: 8 %
-    below it against 21 %, validation/cutting_speeds.csv), so its crack is faster: over a in
-    [15, 19] by 1.22 times here, asserted in [1.1, 1.35]."""
+    order 2 on the same band runs to its end.  The gold values are this configuration's.  Its
+    crack is faster than P1's on the same band, as at full size (5.076 against 4.33,
+    validation/cutting_speeds.csv): over a in [15, 19] by 1.22 times here, asserted in
+    [1.1, 1.35].  (With P2 the first column of elements along the crack folds between the
+    quadrature points, docs/validation.md: a treatment of those elements will move these
+    values.)"""
     from ngvpf.runner import run
 
     res = run(cutting(beta=5.0, tau=0.0, quick=True, order=2), None)
