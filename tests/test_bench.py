@@ -239,3 +239,35 @@ def test_bench_sweep_times_a_study_parallel_and_serial(tmp_path):
         assert len(cases) == 2 and all(c["status"] == "ok" for c in cases.values())
     assert all(v < 1e-6 for v in rep["largest_relative_difference"].values())
     assert "speed-up of --jobs 2" in proc.stdout
+
+
+@pytest.mark.slow
+def test_bench_paper_times_studies_in_each_variant(tmp_path):
+    """``bench/paper.py`` runs each study in each variant with its own case store and reports
+    runs, steps, wall time and peak memory per study, the whole-paper total per variant and
+    how far the measured values moved from the first variant; a change applies only to the
+    studies its pattern matches."""
+    out = tmp_path / "bench"
+    cmd = [sys.executable, str(ROOT / "bench" / "paper.py"), "--quick", "--jobs", "1",
+           "--studies", "bar_relaxation", "--out", str(out), "--levels", "2",
+           "--variant", "default",
+           "--variant", "fine", "bar*:solver.steps.dt0=0.001", "bar*:solver.steps.dt_max=0.002",
+           "cutting*:solver.steps.dt_max=0.1", "env:NGVPF_COMPILE_CACHE=0"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rep = json.loads((out / "bench_paper.json").read_text())
+    rows = rep["studies"]["bar_relaxation"]
+    assert list(rows) == ["default", "fine"]
+    assert rows["fine"]["sets"] == ["solver.steps.dt0=0.001", "solver.steps.dt_max=0.002"]
+    assert rows["fine"]["env"] == {"NGVPF_COMPILE_CACHE": "0"} and rows["default"]["env"] == {}
+    for r in rows.values():
+        assert r["exit_code"] == 0 and r["failed"] == []
+        assert r["runs"] == r["runs_computed"] == 1 and r["runs_reused"] == 0
+        assert r["steps"] > 10 and r["wall_s"] >= r["runs_wall_s"] > 0
+        assert r["process_peak_mb"] > 50 and r["run_peak_mb"] > 50
+    # the bound on the step took effect: more steps, a measured value that moved a little
+    assert rows["fine"]["steps"] > rows["default"]["steps"]
+    moved = rep["moved"]["bar_relaxation"]["fine"]
+    assert moved and all(0.0 <= x < 0.05 for x in moved.values())
+    assert rep["total_wall_s"]["default"] == pytest.approx(rows["default"]["wall_s"])
+    assert "whole paper" in proc.stdout
