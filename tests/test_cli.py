@@ -352,3 +352,39 @@ def test_parallel_runs_start_longest_first(tmp_path, monkeypatch):
     started = sorted(cases, key=lambda n: (tmp_path / "store" / n / "config.json")
                      .stat().st_mtime_ns)
     assert started == ["s3.0", "s2.0", "s1.5"]
+
+
+def test_info_compiles_a_form_and_the_cache_serves_the_next_process(tmp_path):
+    """``ngvpf info`` compiles a test form to C++ and names the compiler cache; the kernels
+    a process compiled are taken from the cache by the next process (a ccache hit), which is
+    what saves a run its compilation.  With ``NGVPF_COMPILE_CACHE=0`` no cache is used."""
+    from ngvpf.model.compiling import SYSTEM_CCACHE
+    env = {**ENV, "CCACHE_DIR": str(tmp_path / "ccache"), "NGVPF_CACHE": str(tmp_path)}
+
+    def info(**extra):
+        proc = subprocess.run([*COMMAND, "info"], env={**env, **extra}, capture_output=True,
+                              text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return proc.stdout
+
+    first = info()
+    assert "C++ compilation of forms: available" in first
+    line = next(x for x in first.splitlines() if x.startswith("compiler cache:"))
+    if "none" in line:
+        pytest.skip(f"no ccache here: {line}")
+    assert str(tmp_path / "ccache") in line
+    ccache = line.split()[2].rstrip(",")
+    if ccache != str(SYSTEM_CCACHE):    # ngvpf's masquerade link, not ngscxx's own ccache
+        assert os.readlink(tmp_path / "bin" / "c++") == ccache
+
+    def hits():
+        out = subprocess.run([ccache, "--print-stats"], env=env, capture_output=True,
+                             text=True, check=True).stdout
+        stats = dict(x.split("\t") for x in out.splitlines() if "\t" in x)
+        return int(stats["direct_cache_hit"]) + int(stats["preprocessed_cache_hit"])
+
+    assert hits() == 0
+    info()
+    assert hits() >= 1
+    off = info(NGVPF_COMPILE_CACHE="0")
+    assert "compiler cache: none" in off and "available" in off

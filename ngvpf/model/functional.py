@@ -36,7 +36,16 @@ class IncrementalFunctional:
 
     def __init__(self, state, kinematics, material, modulus_factor, compiler, time_scheme: str,
                  p1=None):
-        self.state, self.kin, self.mat, self.m = state, kinematics, material, modulus_factor
+        self.state, self.kin, self.mat = state, kinematics, material
+        # the material constants enter the forms as Parameters, not as literals: the C++
+        # kernels of a form are then the same for every material, so that the compiler cache
+        # (compiling.compile_cache) serves one compilation to every case of a sweep
+        self.m = (ngs.Parameter(float(modulus_factor))
+                  if isinstance(modulus_factor, (int, float)) else modulus_factor)
+        self.k = ngs.Parameter(material.residual)
+        self.beta = ngs.Parameter(material.beta)
+        self.chi = ngs.Parameter(material.chi if material.damage else 0.0)
+        self.tau = ngs.Parameter(material.tau if math.isfinite(material.tau) else 0.0)
         self.compile, self.time_scheme, self.p1 = compiler, time_scheme, p1
         self.cv = state.cv
         self.dx = self.cv.dx
@@ -64,14 +73,14 @@ class IncrementalFunctional:
         return F, self.kin.right_cauchy_green(F)
 
     def g(self, d) -> ngs.CoefficientFunction:
-        return energies.degradation(d, self.mat.residual)
+        return energies.degradation(d, self.k)
 
     def elastic_energy_density(self, C, neq: bool = True) -> ngs.CoefficientFunction:
         """``psi_eq(C) + psi_neq^h(C; Cv_n)`` (the undegraded incremental density ``W``); with
         ``neq = False`` only ``psi_eq`` (relaxed state, elastic limit tau = 0)."""
         W = energies.psi_eq(C)
         if neq and self.mat.beta > 0:
-            W = W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.mat.beta,
+            W = W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.beta,
                                                  self.cv.h_q)
         return W
 
@@ -111,8 +120,8 @@ class IncrementalFunctional:
             dt_ = self.state.D.TrialFunction()
             gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
             Wd = (self.g(dt_) * self.W_q
-                  + energies.fracture_energy_density(dt_, gd2, self.mat.chi)
-                  + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
+                  + energies.fracture_energy_density(dt_, gd2, self.chi)
+                  + energies.damage_viscous_increment(dt_, self.d_star, self.chi,
                                                       self.dt_eff))
             a = ngs.BilinearForm(self.state.D, symmetric=True)
             a += ngs.Variation(self.compile(Wd) * self.dx)
@@ -129,8 +138,8 @@ class IncrementalFunctional:
             gd2 = ngs.InnerProduct(ngs.Grad(dt_), ngs.Grad(dt_))
             stored = self.m * self.g(dt_) * self.elastic_energy_density(Ct, neq)
             # quadratic in d: its Hessian is assembled only when dt_eff changes
-            damage = (energies.fracture_energy_density(dt_, gd2, self.mat.chi)
-                      + energies.damage_viscous_increment(dt_, self.d_star, self.mat.chi,
+            damage = (energies.fracture_energy_density(dt_, gd2, self.chi)
+                      + energies.damage_viscous_increment(dt_, self.d_star, self.chi,
                                                           self.dt_eff))
             return SplitEnergyForm(X, self.compile(stored), self.compile(damage),
                                    self.dx, hessian_key=self.dt_eff.Get,
@@ -220,31 +229,32 @@ class IncrementalFunctional:
         st, mat = self.state, self.mat
         _, C = self.strain()
         g = self.m * self.g(st.d)
-        beta = mat.beta
+        beta = self.beta
         zero = ngs.CoefficientFunction(0.0)
         w0, w1, w2 = self.rate_w
         e_eq = g * energies.psi_eq(C)
         e_neq = d_v = p_v = zero
-        if beta > 0:
+        if mat.beta > 0:
             cv, cvn, cvp = self.cv.tensor(), self.cv.tensor_n(), self.cv.tensor_prev()
             e_neq = self.neq_on * g * energies.psi_neq(C, cv, beta)
             d_v = self.neq_on * g * (energies.psi_neq(C, cvn, beta) - energies.psi_neq(C, cv, beta))
             if math.isfinite(mat.tau):
                 cvdot = cv.scale(w0) + cvn.scale(w1) + cvp.scale(w2)
-                p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, beta, mat.tau, g)
+                p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, beta, self.tau,
+                                                                      g)
         e_f = d_d = zero
         if mat.damage:
             gd = ngs.Grad(st.d)
-            e_f = energies.fracture_energy_density(st.d, ngs.InnerProduct(gd, gd), mat.chi)
+            e_f = energies.fracture_energy_density(st.d, ngs.InnerProduct(gd, gd), self.chi)
             ddot = w0 * st.d + w1 * st.d_n + w2 * st.d_prev_gf
-            d_d = (1.5 * mat.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
+            d_d = (1.5 * self.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
         fast = self.compile.used != "none"
         self.ledger_cf = self.compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v)))
         self._ledger_gf = None            # point values of the densities (when not integrated)
         self.weights = self.cv.weights()
         self.ledger_order = self._integrate_order()
         psi = energies.psi_eq(C)
-        if beta > 0:
+        if mat.beta > 0:
             psi = psi + self.neq_on * energies.psi_neq(C, self.cv.tensor(), beta)
         self._psi_cf = (self.m * psi).Compile() if fast else self.m * psi
 
