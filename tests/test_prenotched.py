@@ -24,7 +24,8 @@ def test_quick_prenotched_regression(tmp_path):
     from ngvpf.runner import run
     s = run(prenotched(0.1, 100.0, quick=True), tmp_path).summary
     assert s["status"] == "ok" and s["past_peak"]
-    # gold values of this configuration; 1e-6 relative: round-off only
+    # gold values of this configuration; 1e-6 relative: round-off, and the Newton tolerance,
+    # which moves them by about 1e-8 (1e-8 against 1e-14 on the squared decrement)
     assert s["onset_stretch"] == pytest.approx(GOLD["onset_stretch"], rel=1e-6)
     assert s["peak_stress"] == pytest.approx(GOLD["peak_stress"], rel=1e-6)
     assert s["peak_stretch"] == pytest.approx(GOLD["peak_stretch"], rel=1e-6)
@@ -46,10 +47,14 @@ GOLD = {"onset_stretch": 1.3229680868994, "peak_stress": 6.1781999230237,
         "peak_stretch": 1.5114352577134}
 
 
-def test_the_preset_is_netgens_band_without_the_local_solve():
+def test_the_preset_is_netgens_band_with_the_cutting_runs_solver():
     """The pre-notched runs are measured on netgen's band (validation/prenotched_mesh.csv),
-    with the linear predictor of d and without the local solve."""
+    with the solver of the cutting runs: its tolerance, the local solve and the quadratic
+    predictor of d (the same onset and peak to 1e-6 as at a tolerance of 1e-14 without the
+    local solve, at 1.0 instead of 1.6 Newton iterations per step)."""
+    from ngvpf.params import Solver
     cfg = prenotched(0.1, 100.0)
     assert cfg.geometry.band_mesh == "free" and cfg.geometry.band_h == 0.25
-    assert cfg.solver.scheme.local_radius == 0.0 and cfg.solver.scheme.predictor_d_order == 1
-    assert cfg.solver.tolerances.newton_tol == 1e-14
+    default = Solver()
+    assert cfg.solver.tolerances == default.tolerances and cfg.solver.scheme == default.scheme
+    assert cfg.solver.steps.dt_max == 50.0      # the step follows the stretch instead

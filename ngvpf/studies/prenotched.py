@@ -39,14 +39,14 @@ def prenotched(lambdadot: float = 0.01, tau: float = 0.1, beta: float = 5.0,
                solver: dict | None = None) -> PrenotchedRun:
     """The pre-notched run at the stretch rate ``lambdadot``: netgen's band ``band_h``, the step
     following the stretch (at most 0.005 per step) and the damage rate (BDF2, dd_target 0.1),
-    the coupled Newton to a squared decrement of 1e-14 |E| from a linear extrapolation of d,
-    without the local solve.  ``quick``: the reduced specimen of the cutting tests (half width
-    20, height 30, a0 = 5) with a coarser stretch step and NGSolve's expression compiler.
-    ``solver``: changes of the solver's groups."""
+    and the cutting runs' solver (the coupled Newton to a squared decrement of 1e-8 |E| with
+    the local solve at the damage front, from a quadratic extrapolation of d).  ``quick``: the
+    reduced specimen of the cutting tests (half width 20, height 30, a0 = 5) with a coarser
+    stretch step and NGSolve's expression compiler.  ``solver``: changes of the solver's
+    groups."""
     geom = dict(band_h=band_h, band_mesh="free")
     load = dict(lambdadot=lambdadot, dlam_max=0.01 if quick else 0.005)
-    changes = {"tolerances": {"newton_tol": 1e-14}, "steps": {"dt_max": 50.0},
-               "scheme": {"predictor_d_order": 1, "local_radius": 0.0}}
+    changes = {"steps": {"dt_max": 50.0}}
     if quick:
         changes = merge(changes, {"backend": {"compile": "fast"}})
     return PrenotchedRun(material=Material(beta=beta, chi=chi, tau=tau),
