@@ -212,3 +212,41 @@ def test_the_sweep_timing_of_the_docs_is_the_data():
     assert in_order == pytest.approx(data["wall_s"]["parallel"], rel=0.02)
     assert f"gives {in_order:.0f} s against the" in perf
     assert f"x{data['wall_s']['serial'] / longest_first:.2f} on one after another" in perf
+
+
+def test_the_step_bound_sequence_of_the_docs_is_the_data():
+    """docs/numerics.md's observed order in dt_max of the slowest crack, its extrapolated
+    speed and the error of each bound are computed from step_bound_slow_case.csv (the three
+    smallest bounds, halved each time); the order is between first order and BDF2's second,
+    so that the sequence is read in its asymptotic range."""
+    import math
+    rows = {float(r["dt_max"]): r for r in results.read_csv(ROOT / "step_bound_slow_case.csv")}
+    v1, v2, v4 = (float(rows[k]["steady_speed"]) for k in (0.1, 0.2, 0.4))
+    ratio = (v4 - v2) / (v2 - v1)
+    order = math.log2(ratio)
+    limit = v1 - (v2 - v1) / (ratio - 1.0)
+    assert 1.0 < order < 2.0
+    num = (ROOT.parent / "docs" / "numerics.md").read_text()
+    assert f"observed order {order:.2f}" in num and f"extrapolated {limit:.4f}" in num
+    for k, r in rows.items():
+        err = 100.0 * (float(r["steady_speed"]) / limit - 1.0)
+        assert f"{k:g}: {int(r['steps'])} steps, {err:+.2f} %" in num
+
+
+@pytest.mark.parametrize("name, moved", [("cutting_bars", 1e-12), ("prenotched_tau01", 2e-5)])
+def test_the_whole_study_timing_of_the_docs_is_the_data(name, moved):
+    """docs/performance.md's tables of whole studies are the bench_paper_*.json files of
+    bench/paper.py, and the measured values of the two variants agree: to round-off with and
+    without the compiler cache (it changes no result), to 2e-5 between the pre-notched
+    solvers (the Newton tolerance)."""
+    perf = (ROOT.parent / "docs" / "performance.md").read_text()
+    data = json.loads((ROOT / f"bench_paper_{name}.json").read_text())
+    for study, rows in data["studies"].items():
+        b, a = rows["before"], rows["after"]
+        assert b["steps"] == a["steps"] and b["runs"] == a["runs"]
+
+        def peak(r):
+            return max(r["process_peak_mb"], r["run_peak_mb"] or 0.0)
+        assert (f"| `{study}` | {a['runs']} | {a['steps']} | {b['wall_s']:.0f} s / "
+                f"{a['wall_s']:.0f} s | {peak(b):.0f} MB / {peak(a):.0f} MB |") in perf
+        assert all(x < moved for x in data["moved"][study]["after"].values())
