@@ -166,9 +166,11 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2,
                     help="parallel runs of a study (threads of a single-run study)")
     ap.add_argument("--variant", nargs="+", action="append", default=None,
-                    metavar="NAME [STUDY_PATTERN:]KEY=VALUE",
-                    help="a configuration to time: a name and changes (repeatable)")
-    ap.add_argument("--out", type=Path, default=Path("results") / "bench_paper")
+                    metavar=("NAME", "CHANGE"),
+                    help="a configuration to time: a name and its changes, each "
+                         "[STUDY_PATTERN:]KEY=VALUE or env:NAME=VALUE (repeatable)")
+    ap.add_argument("--out", type=Path, default=Path("results") / "bench_paper",
+                    help="where the studies and bench_paper.json go (default: %(default)s)")
     ap.add_argument("--quick", action="store_true", help="every study's --quick form")
     a, extra = ap.parse_known_args(argv)
     if a.quick:
