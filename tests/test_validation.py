@@ -250,3 +250,18 @@ def test_the_whole_study_timing_of_the_docs_is_the_data(name, moved):
         assert (f"| `{study}` | {a['runs']} | {a['steps']} | {b['wall_s']:.0f} s / "
                 f"{a['wall_s']:.0f} s | {peak(b):.0f} MB / {peak(a):.0f} MB |") in perf
         assert all(x < moved for x in data["moved"][study]["after"].values())
+
+
+@pytest.mark.parametrize("tau", ["100", "01"])
+def test_the_prenotched_tables_of_the_docs_are_the_data(tau):
+    """docs/validation.md's pre-notched tables (onset stretch and stress, peak stress and
+    stretch, energy balance per rate) are the studies' prenotched.csv at full size."""
+    rows = results.read_csv(ROOT / f"prenotched_tau{tau}.csv")
+    assert len(rows) == (6 if tau == "100" else 5)
+    lines = [x for x in DOCS.splitlines() if x.startswith("| ")]
+    for r in rows:
+        head = (f"| {r['lambdadot']:g} | {r['onset_stretch']:.3f} ({r['onset_stress']:.2f}) | "
+                f"{r['peak_stress']:.2f} | {r['peak_stretch']:.3f} |")
+        line = next((x for x in lines if x.startswith(head)), None)
+        assert line is not None, head
+        assert line.endswith(f"| {100 * r['energy_balance_error']:.2f} % |"), line
