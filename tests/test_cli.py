@@ -378,10 +378,9 @@ def test_info_compiles_a_form_and_the_cache_serves_the_next_process(tmp_path):
         assert os.readlink(tmp_path / "bin" / "c++") == ccache
 
     def hits():
-        out = subprocess.run([ccache, "--print-stats"], env=env, capture_output=True,
-                             text=True, check=True).stdout
-        stats = dict(x.split("\t") for x in out.splitlines() if "\t" in x)
-        return int(stats["direct_cache_hit"]) + int(stats["preprocessed_cache_hit"])
+        from ngvpf.model.compiling import compile_cache_stats
+        stats = compile_cache_stats(ccache, env)
+        return stats["direct_cache_hit"] + stats["preprocessed_cache_hit"]
 
     assert hits() == 0
     info()

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from ngvpf.model.compiling import compile_cache
+from ngvpf.model.compiling import compile_cache, compile_cache_stats
 
 #: a process that builds a model of the material (beta, chi, tau) on a small square, which
 #: compiles its ledger densities to C++, and prints its fracture energy at d = 1/2
@@ -28,29 +28,24 @@ print(m.energies_now()["E_frac"])
 """
 
 
-def test_two_materials_share_the_compiled_kernels(tmp_path):
+def test_two_materials_share_the_compiled_kernels(tmp_path, monkeypatch):
     """The material constants enter the forms as parameters: a process that builds a model of
     another material compiles the same C++ kernels, taken from the cache (hits, and one miss
     per form, its table of coefficient addresses), and its energies are still its own (the
     fracture energy of d = 1/2 on the unit square is 3/4 chi)."""
     if shutil.which("g++") is None and shutil.which("c++") is None:
         pytest.skip("no C++ compiler")
-    env = {**os.environ, "CCACHE_DIR": str(tmp_path / "ccache"), "NGVPF_CACHE": str(tmp_path),
-           "OPENBLAS_NUM_THREADS": "1"}
-    os.environ.update({k: env[k] for k in ("CCACHE_DIR", "NGVPF_CACHE")})
-    try:
-        ccache = compile_cache()
-    finally:
-        for k in ("CCACHE_DIR", "NGVPF_CACHE"):
-            os.environ.pop(k)
+    monkeypatch.setenv("CCACHE_DIR", str(tmp_path / "ccache"))
+    monkeypatch.setenv("NGVPF_CACHE", str(tmp_path))
+    monkeypatch.setenv("PATH", os.environ["PATH"])    # compile_cache() prepends its link
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    ccache = compile_cache()
     if ccache is None:
         pytest.skip("no ccache")
+    env = dict(os.environ)
 
     def stats() -> dict:
-        out = subprocess.run([ccache, "--print-stats"], env=env, capture_output=True,
-                             text=True, check=True).stdout
-        return {k: int(v) for k, v in (x.split("\t") for x in out.splitlines() if "\t" in x)
-                if v.isdigit()}
+        return compile_cache_stats(ccache, env)
 
     def model(beta, chi, tau) -> float:
         proc = subprocess.run([sys.executable, "-c", SCRIPT, str(beta), str(chi), str(tau)],

@@ -120,6 +120,17 @@ def compile_cache_store(ccache: str) -> str:
         return f"(unknown: {err})"
 
 
+def compile_cache_stats(ccache: str, env: dict | None = None) -> dict:
+    """The counters of ``ccache --print-stats`` (``cache_miss``, ``direct_cache_hit``,
+    ``preprocessed_cache_hit``, ...) as integers; ``env``: the environment to ask in (its
+    ``CCACHE_DIR``)."""
+    import subprocess
+    out = subprocess.run([ccache, "--print-stats"], env=env, capture_output=True, text=True,
+                         timeout=30, check=True).stdout
+    return {k: int(v) for k, v in (x.split("\t", 1) for x in out.splitlines() if "\t" in x)
+            if v.strip().isdigit()}
+
+
 class FormCompiler:
     """Compiles CoefficientFunctions as ``solver.backend.compile`` says (``"real"``,
     ``"fast"`` or ``"none"``); after a failed C++ compilation it compiles every further form
