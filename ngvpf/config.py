@@ -202,8 +202,17 @@ def from_mapping(data: Mapping, overrides: Iterable[tuple[str, Any]] = ()
 
 def convert_units(run_cls, data: dict) -> dict:
     """``data`` with the quantities given with a unit converted to the model's units and the
-    material derived from ``[physical]`` where it does not give ``beta, chi, tau``."""
+    material derived from ``[physical]`` where it does not give ``beta, chi, tau``; a
+    ``[klp]`` material gives ``[physical]``'s ``mu_eq, mu_neq, tau_v`` where it does not."""
     phys = data.get("physical")
+    if isinstance(data.get("klp"), Mapping) and isinstance(phys, Mapping):
+        from .materials.klp import KLPSection
+        k = KLPSection.from_dict(data["klp"])
+        si = k.si_factor()
+        derived = {"mu_eq": k.shear_modulus * si, "mu_neq": (k.m1 + k.m2) * si,
+                   "tau_v": k.relaxation_time if k.viscous else 0.0}
+        phys = {**derived, **phys}
+        data = {**data, "physical": phys}
     scales = None
     if isinstance(phys, Mapping):
         conv = {}
@@ -329,6 +338,14 @@ def to_toml(config, header: str = "") -> str:
                     "l_f in m or \"1 mm\"; tau_v, tau_d in s): then every length, time, rate "
                     "or stress below may be given with a unit (\"40 mm\", \"0.01 1/s\"), and "
                     "the summary reports the results in SI units too.")]
+            elif sec == "klp":
+                lines += ["", *_comment(
+                    "[klp]: optional. The Kumar-Lopez-Pamies material (non-Gaussian energies, "
+                    "shear-thinning viscosity; docs/materials.md) in place of the Gaussian "
+                    "one: mu1, alpha1, mu2, alpha2, m1, a1, m2, a2, eta0, etainf, beta1, beta2, "
+                    "K1, K2 and their unit (VHB 4910 by default, so [klp] alone is VHB). It "
+                    "needs [physical] (G_c, l_f, tau_d); mu_eq, mu_neq and tau_v follow from "
+                    "it.")]
             continue
         if cls.nested() and not [f for f in dataclasses.fields(cls) if f.name not in
                                  cls.nested()]:

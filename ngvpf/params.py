@@ -195,7 +195,7 @@ class _Params:
         kw = {}
         for k, v in data.items():
             if k in sub:
-                if v is None and k == "physical":
+                if v is None and k in ("physical", "klp"):
                     kw[k] = None
                     continue
                 kw[k] = sub[k].from_dict(v, f"{sec}.{k}" if sec else k)
@@ -412,6 +412,12 @@ class Tolerances(_Params):
         ``max |u^j - u^(j-1)| < cv_tol``; in ``(0, 1]``.
     cv_maxit : int
         ``scheme.viscous = "rk5"``: most u-Cv alternations in one u solve, in ``[1, 10000]``.
+    lagged_tol : float
+        A Kumar-Lopez-Pamies material (``[klp]``): the step is solved again with the points'
+        step ratio and viscosity of its solution until their largest relative change is below
+        this value; in ``(0, 1e-2]``.
+    lagged_maxit : int
+        A Kumar-Lopez-Pamies material: most solves of one step, in ``[1, 1000]``.
     """
 
     SECTION: ClassVar[str] = "solver.tolerances"
@@ -425,6 +431,8 @@ class Tolerances(_Params):
     pdas_maxit: int = 60
     cv_tol: float = 1e-6
     cv_maxit: int = 100
+    lagged_tol: float = 1e-6
+    lagged_maxit: int = 50
 
     def __post_init__(self):
         o = self.SECTION
@@ -440,6 +448,9 @@ class Tolerances(_Params):
         _set(self, "pdas_maxit", check_int(o, "pdas_maxit", self.pdas_maxit, 1, 10000))
         _set(self, "cv_tol", check_real(o, "cv_tol", self.cv_tol, 0.0, 1.0, lo_open=True))
         _set(self, "cv_maxit", check_int(o, "cv_maxit", self.cv_maxit, 1, 10000))
+        _set(self, "lagged_tol", check_real(o, "lagged_tol", self.lagged_tol, 0.0, 1e-2,
+                                            lo_open=True))
+        _set(self, "lagged_maxit", check_int(o, "lagged_maxit", self.lagged_maxit, 1, 1000))
 
 
 @dataclass(frozen=True)
@@ -1071,11 +1082,16 @@ class PrenotchedLoading(_Params):
 def _check_nested(obj, types: dict):
     for name, cls in types.items():
         v = getattr(obj, name)
-        if v is None and name == "physical":
+        if v is None and name in ("physical", "klp"):
             continue
         if not isinstance(v, cls):
             raise ParameterError(f"{type(obj).__name__}.{name} must be a {cls.__name__}, "
                                  f"got {type(v).__name__}", name)
+
+
+# (here, not at the top: the material modules use the checks above; the module, not its
+# class, so that either may be imported first)
+from .materials import klp as _klp  # noqa: E402
 
 
 class _Run(_Params):
@@ -1085,6 +1101,8 @@ class _Run(_Params):
     def _check_run(self, kind: str):
         _check_nested(self, self.nested())
         check_choice("", "kind", self.kind, {kind})
+        if self.klp is not None:
+            self._check_klp()
         if self.physical is not None:
             want = self.physical.material(self.material.residual)
             for k in ("beta", "chi", "tau"):
@@ -1094,6 +1112,38 @@ class _Run(_Params):
                     raise ParameterError(
                         f"material.{k} = {a!r} contradicts the physical constants, which give "
                         f"{b!r}; give one or the other (or both consistently)", f"material.{k}")
+
+    def _check_klp(self):
+        """A ``[klp]`` material needs ``[physical]`` (its scales) consistent with it: ``mu_eq``
+        its shear modulus, ``mu_neq = m1 + m2`` and ``tau_v`` its relaxation time at rest (so
+        that ``material.beta, tau`` are those of its linearisation); Euler or BDF2 steps of
+        the implicit viscous update."""
+        k, ph = self.klp, self.physical
+        if ph is None:
+            raise ParameterError("a [klp] material needs a [physical] section (G_c, l_f, tau_d: "
+                                 "the scales of the run)", "physical")
+        si = k.si_factor()
+        want = {"mu_eq": k.shear_modulus * si, "mu_neq": (k.m1 + k.m2) * si,
+                "tau_v": k.relaxation_time if k.viscous else 0.0}
+        for name, b in want.items():
+            a = getattr(ph, name)
+            if not (a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))):
+                raise ParameterError(
+                    f"physical.{name} = {a!r} contradicts the [klp] material, which gives "
+                    f"{b!r}; leave it out (it is derived) or give that value",
+                    f"physical.{name}")
+        if self.solver.scheme.viscous != "implicit":
+            raise ParameterError(f"solver.scheme.viscous = {self.solver.scheme.viscous!r}: a "
+                                 f"[klp] material has the implicit viscous update only; allowed: "
+                                 f"'implicit'", "solver.scheme.viscous")
+
+    def law(self):
+        """The ``[klp]`` material in the units of the run (stresses in ``mu_eq``, times in
+        ``tau_d``), or ``None`` for the Gaussian material of ``[material]``."""
+        if self.klp is None:
+            return None
+        return self.klp.scaled(self.physical.mu_eq / self.klp.si_factor(),
+                               self.physical.tau_d)
 
     @property
     def damage(self) -> bool:
@@ -1117,6 +1167,7 @@ class BarRun(_Run):
     loading: BarLoading = field(default_factory=BarLoading)
     output: Output = field(default_factory=lambda: Output(at_end=False, vtk=False))
     physical: Physical | None = None
+    klp: _klp.KLPSection | None = None
     kind: str = "bar"
 
     def __post_init__(self):
@@ -1140,6 +1191,7 @@ class CuttingRun(_Run):
     loading: CuttingLoading = field(default_factory=CuttingLoading)
     output: Output = field(default_factory=Output)
     physical: Physical | None = None
+    klp: _klp.KLPSection | None = None
     kind: str = "cutting"
 
     def __post_init__(self):
@@ -1176,6 +1228,7 @@ class PrenotchedRun(_Run):
     loading: PrenotchedLoading = field(default_factory=PrenotchedLoading)
     output: Output = field(default_factory=Output)
     physical: Physical | None = None
+    klp: _klp.KLPSection | None = None
     kind: str = "prenotched"
 
     def __post_init__(self):

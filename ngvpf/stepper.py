@@ -257,7 +257,7 @@ class Stepper:
                "staggered": info.staggered, "newton": info.newton, "pdas": info.pdas,
                "newton_decrement": info.decrement, "stagger_dd": info.dd_last,
                "dd_step": info.dd_step, "kkt": info.kkt,
-               "coupled_fallback": int(info.coupled_fallback),
+               "coupled_fallback": int(info.coupled_fallback), "lagged": info.lagged,
                "predictor_shortened": int(self._predictor_shortened),
                **{f"coupled_{k}": info.coupled_work.get(k, 0) for k in COUPLED_WORK},
                **e, "P_f": (e["E_frac"] - self._Ef_prev()) / dt + e["D_d"] / dt,

@@ -46,7 +46,7 @@ def test_every_preset_prints_as_toml_that_reads_back(name, quick, capsys):
     lines = text.splitlines()
     for key in cfgio.all_keys(type(cfg)):
         sec, _, leaf = key.rpartition(".")
-        if not sec or sec == "physical":
+        if not sec or sec in ("physical", "klp"):
             continue
         start = lines.index(f"[{sec}]")
         hit = [i for i, ln in enumerate(lines[start:], start)

@@ -5,9 +5,10 @@
 * :mod:`ngvpf.materials.point`: homogeneous histories (uniaxial tension, pure shear,
   equibiaxial tension) of either material under any stretch history.
 
-The phase-field model does not use these yet (docs/materials.md).
+A run with a ``[klp]`` section (:class:`~ngvpf.materials.klp.KLPSection`) uses the KLP
+energies and viscosity in the phase-field model (docs/materials.md).
 """
-from .klp import KLPMaterial
+from .klp import KLPMaterial, KLPSection
 from .point import LOADINGS, PointHistory, homogeneous, triangle
 
-__all__ = ["KLPMaterial", "LOADINGS", "PointHistory", "homogeneous", "triangle"]
+__all__ = ["KLPMaterial", "KLPSection", "LOADINGS", "PointHistory", "homogeneous", "triangle"]

@@ -27,9 +27,15 @@ i.e. :func:`ngvpf.energies.viscous_update` with the step ratio ``h`` solved for 
 Newton iteration.  ``Cv`` is symmetric positive definite with ``det Cv = 1`` for every ``h >= 0``
 (a positive combination of SPD tensors, normalised), ``Cv -> C`` as ``dt -> inf``: stable at any
 step, first order.
+
+In a phase-field run (a ``[klp]`` section, :class:`KLPSection`) the displacement problem of a
+step holds the step ratio and the dissipation coefficient of every point
+(:func:`psi_neq_incremental`) and the step is solved until they are those of its solution
+(:class:`FieldUpdate`, :meth:`ngvpf.model.functional.IncrementalFunctional.update_lagged`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass
@@ -44,10 +50,14 @@ from ..params import ParameterError, _Params, _set, check_choice, check_real
 from ..solvers import SolverError
 from ..units import DIMENSIONS, UnitError, to_si
 
-
 # ---------------------------------------------------------------------------------------------
 # parameters
 # ---------------------------------------------------------------------------------------------
+#: the units of stress a material may be given in; ``"1"``: in the units of a run (stresses in
+#: ``mu_eq``, times in ``tau_d``, see :meth:`KLPMaterial.scaled`)
+STRESS_UNITS = {**DIMENSIONS["stress"], "1": None}
+
+
 def _stress_factor(unit_text: str, key: str) -> float:
     """SI value of a stress unit (``"MPa"``)."""
     units = DIMENSIONS["stress"]
@@ -65,6 +75,9 @@ def _in_unit(owner: str, name: str, value, kind: str, unit: str):
     if not isinstance(value, str):
         return value
     key = f"{owner}.{name}"
+    if unit == "1":
+        raise UnitError(f"{key} = {value!r}: a material scaled to the units of a run "
+                        f"(unit = '1') takes plain numbers")
     s = _stress_factor(unit, key)
     if kind == "stress":
         return to_si(value, "stress", key) / s
@@ -125,7 +138,8 @@ class KLPMaterial(_Params):
         Shear-thinning coefficient, in ``[0, inf)`` (inverse stress squared); ``K1 = K2 = 0``
         is a constant viscosity ``eta0``.
     unit : str
-        The unit of stress of the numbers (``Pa``, ``kPa``, ``MPa`` ...).
+        The unit of stress of the numbers (``Pa``, ``kPa``, ``MPa`` ...); ``"1"``: the numbers
+        are in the units of a phase-field run (:meth:`scaled`).
     """
 
     SECTION: ClassVar[str] = "material"
@@ -148,7 +162,7 @@ class KLPMaterial(_Params):
 
     def __post_init__(self):
         o = self.SECTION
-        u = check_choice(o, "unit", self.unit, DIMENSIONS["stress"])
+        u = check_choice(o, "unit", self.unit, STRESS_UNITS)
         kinds = {"mu1": "stress", "mu2": "stress", "m1": "stress", "m2": "stress",
                  "eta0": "viscosity", "etainf": "viscosity", "K1": "viscosity",
                  "K2": "compliance2"}
@@ -189,6 +203,33 @@ class KLPMaterial(_Params):
                                  "material.tau")
         return cls.from_gaussian(1.0, beta, beta * tau)
 
+    def scaled(self, stress: float, time: float) -> KLPMaterial:
+        """The material in the units of a phase-field run: stresses in ``stress`` (given in
+        this material's ``unit``, e.g. the shear modulus), times in ``time`` seconds (the
+        damage time ``tau_d``); ``unit = "1"``.  Moduli divide by ``stress``, viscosities by
+        ``stress * time``, ``K2`` multiplies by ``stress^2``; the exponents stay."""
+        if self.unit == "1":
+            raise ParameterError(f"{self.SECTION}.unit = '1': the material is already scaled",
+                                 f"{self.SECTION}.unit")
+        s = check_real(self.SECTION, "scale of stress", stress, lo=0.0, lo_open=True)
+        t = check_real(self.SECTION, "scale of time", time, lo=0.0, lo_open=True)
+        return dataclasses.replace(
+            self, mu1=self.mu1 / s, mu2=self.mu2 / s, m1=self.m1 / s, m2=self.m2 / s,
+            eta0=self.eta0 / (s * t), etainf=self.etainf / (s * t), K1=self.K1 / (s * t),
+            K2=self.K2 * s * s, unit="1")
+
+    def si_factor(self) -> float:
+        """Pa per unit of stress of the numbers (``unit = "1"`` has none)."""
+        if self.unit == "1":
+            raise ParameterError(f"{self.SECTION}.unit = '1' has no SI value",
+                                 f"{self.SECTION}.unit")
+        return DIMENSIONS["stress"][self.unit]
+
+    @property
+    def viscous(self) -> bool:
+        """Whether there is a non-equilibrium branch (``m1 + m2 > 0``)."""
+        return self.m1 != 0.0 or self.m2 != 0.0
+
     @property
     def shear_modulus(self) -> float:
         """``mu1 + mu2``, the equilibrium shear modulus at rest."""
@@ -200,6 +241,17 @@ class KLPMaterial(_Params):
         viscous branch)."""
         m = self.m1 + self.m2
         return self.eta0 / m if m > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class KLPSection(KLPMaterial):
+    """The ``[klp]`` section of a run: a :class:`KLPMaterial` (same fields, defaults VHB 4910)
+    in place of the Gaussian energies of ``[material]``.  The run needs ``[physical]``, whose
+    ``mu_eq``, ``mu_neq`` and ``tau_v`` follow from this section (the linearised material that
+    ``material.beta, tau`` describe); the damage constants stay in ``[material]`` and
+    ``[physical]``."""
+
+    SECTION: ClassVar[str] = "klp"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,17 +338,25 @@ def invariants(C: Sym3, Cv: Sym3) -> tuple:
     return C.inner_inv(Cv), deviatoric_invariant(C, Cv), Cv.trace()
 
 
+def rate_and_viscosity(I1e, dev2, I1v, mat: KLPMaterial) -> tuple:
+    r"""``(k, eta_K)``: the flow rule's factor ``k = 2 (dpsi_neq/dI1e) / eta_K`` and the
+    viscosity as functions of the invariants (:func:`invariants`), with ``dpsi_neq/dI1e`` by
+    ``Diff`` of :func:`psi_neq_of` in ``I1e``, which must be a variable of ``Diff`` (a
+    Parameter or a GridFunction; a number is made a CoefficientFunction)."""
+    if isinstance(I1e, (int, float)):
+        I1e = ngs.CoefficientFunction(I1e)
+    if not mat.viscous:
+        return 0.0 * I1e, mat.eta0 + 0.0 * I1e
+    dpsi = psi_neq_of(I1e, mat).Diff(I1e)
+    eta = viscosity_of(dev2, I1v, dpsi, mat)
+    return 2.0 * dpsi / eta, eta
+
+
 def rate_factor_of(I1e, dev2, I1v, mat: KLPMaterial) -> ngs.CoefficientFunction:
     r"""``k = 2 (dpsi_neq/dI1e) / eta_K`` of the flow rule as a function of the invariants
-    (:func:`invariants`), with ``dpsi_neq/dI1e`` by ``Diff`` of :func:`psi_neq_of`
-    (CoefficientFunctions: ``I1e`` must be one, e.g. a Parameter).  Positive when ``m1 + m2 >
-    0`` (each term's derivative is ``3^(1-a) m/2 I1e^(a-1) > 0``); ``m/eta0`` in the Gaussian
-    case."""
-    I1e = ngs.CoefficientFunction(I1e)
-    if mat.m1 == 0.0 and mat.m2 == 0.0:
-        return 0.0 * I1e
-    dpsi = psi_neq_of(I1e, mat).Diff(I1e)
-    return 2.0 * dpsi / viscosity_of(dev2, I1v, dpsi, mat)
+    (:func:`invariants`; :func:`rate_and_viscosity`).  Positive when ``m1 + m2 > 0`` (each
+    term's derivative is ``3^(1-a) m/2 I1e^(a-1) > 0``); ``m/eta0`` in the Gaussian case."""
+    return rate_and_viscosity(I1e, dev2, I1v, mat)[0]
 
 
 def rate_factor(C: Sym3, Cv: Sym3, mat: KLPMaterial) -> ngs.CoefficientFunction:
@@ -310,6 +370,125 @@ def viscous_rate(C: Sym3, Cv: Sym3, mat: KLPMaterial) -> Sym3:
     ``det Cv = 1`` (``Cv^-1 : Cv_dot = 0``)."""
     k = rate_factor(C, Cv, mat)
     return (C + Cv.scale(-C.inner_inv(Cv) / 3.0)).scale(k)
+
+
+def psi_neq_incremental(C: Sym3, B: Sym3, h, c,
+                        mat: KLPMaterial) -> ngs.CoefficientFunction | np.ndarray | float:
+    r"""The non-equilibrium part of the incremental energy of a step with the viscous data of
+    the points held (the displacement problem of a phase-field step, docs/materials.md):
+
+        psi_neq(C, Cv) + c (B : Cv^-1 - 3),    Cv = (B + h C) / det(B + h C)^(1/3),
+
+    ``B`` the (unimodular) base tensor of the step, ``h`` the step ratio and ``c = eta_K/(2
+    dt)`` the dissipation coefficient of the point.  Over unimodular ``Cv`` the expression is
+    stationary where ``Cv ~ B + (dpsi_neq/dI1e / c) C``, i.e. at the ``Cv`` of the expression
+    exactly when ``h = 2 dt (dpsi_neq/dI1e) / eta_K``, the implicit step's own condition
+    (:class:`FieldUpdate`); there its derivative in ``C`` is the non-equilibrium stress at the
+    updated ``Cv`` (envelope theorem).  For one neo-Hookean term and a constant viscosity it
+    is :func:`ngvpf.energies.psi_neq_incremental` with ``beta = m1``, ``c = m1/(2h)``.  At
+    ``h = 0`` (frozen) it is ``psi_neq(C, B)``."""
+    Cv = energies.viscous_update(B, C, h)
+    return psi_neq(C, Cv, mat) + c * (B.inner_inv(Cv) - 3.0)
+
+
+class FieldUpdate:
+    r"""The implicit step of ``Cv`` (module docstring) at every quadrature point at once.
+
+    At each point, find ``h >= 0`` with ``r(h) = h - dt_q k(C, Cv(h)) = 0``, ``Cv(h) =
+    unimod(B + h C)``, for the strain ``C`` of the current displacement and the base ``B``
+    of the step: the safeguarded Newton iteration of :class:`ImplicitUpdate`, vectorised over
+    the points, its residual and tangent interpolated from two compiled expressions (the
+    invariants ``q`` of ``Cv(h)`` with ``dq/dh``, and ``k(q)`` with ``dk/dq``, each by
+    ``Diff``).  ``dt_q`` is per point (a BDF2 step's normalised step, see
+    :func:`ngvpf.energies.bdf2_viscous_base`).
+
+    Parameters
+    ----------
+    mat : KLPMaterial
+        The material in the units of the run (:meth:`KLPMaterial.scaled`).
+    C, B : Sym3
+        CoefficientFunctions of the strain and the base tensor.
+    space : IntegrationRuleSpace
+        The scalar space of the points.
+    compile : callable
+        Compiles a CoefficientFunction (:class:`~ngvpf.model.compiling.FormCompiler`).
+    tol, maxit, stall_tol : float, int, float
+        As in :class:`ImplicitUpdate`.
+    """
+
+    def __init__(self, mat: KLPMaterial, C: Sym3, B: Sym3, space, compile, tol: float = 1e-12,
+                 maxit: int = 60, stall_tol: float = 1e-8):
+        self.mat, self.tol, self.maxit, self.stall_tol = mat, tol, maxit, stall_tol
+        self.h = ngs.GridFunction(space, name="klp_h")
+        q_gf = [ngs.GridFunction(space) for _ in range(3)]
+        # dq/dh as the derivative in a shift s = 0 of h (Diff in a GridFunction does not pass
+        # through the components of the vector-valued base field)
+        shift = ngs.Parameter(0.0)
+        M = B + C.scale(self.h + shift)
+        mu = M.det() ** (1.0 / 3.0)
+        i1e, dev2, i1v = invariants(C, M)
+        q = [ngs.CoefficientFunction(x) for x in (mu * i1e, mu * mu * dev2, i1v / mu)]
+        self._q_cf = compile(ngs.CoefficientFunction((*q, *(x.Diff(shift) for x in q))))
+        self._q_out = ngs.GridFunction(ngs.VectorValued(space, 6))
+        # k(q) and dk/dq, again as derivatives in shifts of the point values
+        dq = [ngs.Parameter(0.0) for _ in range(3)]
+        k, eta = rate_and_viscosity(*(g + s for g, s in zip(q_gf, dq)), mat)
+        self._k_cf = compile(ngs.CoefficientFunction((k, *(k.Diff(s) for s in dq), eta)))
+        self._k_out = ngs.GridFunction(ngs.VectorValued(space, 5))
+        self._q_gf = q_gf
+        self.iterations = 0
+
+    def _evaluate(self, h: np.ndarray, dt: np.ndarray) -> tuple:
+        """``(r, dr/dh, eta_K)`` at the step ratios ``h``."""
+        n = len(h)
+        self.h.vec.FV().NumPy()[:] = h
+        self._q_out.Interpolate(self._q_cf)
+        qv = self._q_out.vec.FV().NumPy().reshape(6, n)
+        for g, row in zip(self._q_gf, qv[:3]):
+            g.vec.FV().NumPy()[:] = row
+        self._k_out.Interpolate(self._k_cf)
+        kv = self._k_out.vec.FV().NumPy().reshape(5, n)
+        with np.errstate(invalid="ignore"):
+            dk = kv[1] * qv[3] + kv[2] * qv[4] + kv[3] * qv[5]
+        return h - dt * kv[0], 1.0 - dt * dk, kv[4].copy()
+
+    def __call__(self, dt: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(h, eta_K)`` at every point for the per-point steps ``dt`` (an array, >= 0),
+        Newton started from ``guess``; raises :class:`~ngvpf.solvers.SolverError` where it
+        does not converge.  ``iterations`` holds the sweeps over the points."""
+        dt = np.asarray(dt, dtype=float)
+        h = np.where(np.isfinite(guess) & (guess > 0), guess, 0.0)
+        if not self.mat.viscous:
+            self.iterations = 0
+            return np.zeros_like(h), np.full_like(h, self.mat.eta0)
+        lo, hi = np.zeros_like(h), np.full_like(h, np.inf)
+        done = np.zeros(h.shape, dtype=bool)
+        for it in range(1, self.maxit + 1):
+            r, dr, eta = self._evaluate(h, dt)
+            if not np.all(np.isfinite(r[~done])):
+                bad = int(np.flatnonzero(~np.isfinite(r) & ~done)[0])
+                raise SolverError("KLP viscous update: non-finite residual",
+                                  f"point {bad}: h = {h[bad]!r}, dt = {dt[bad]!r}")
+            done |= np.abs(r) <= self.tol * h
+            if done.all():
+                self.iterations = it
+                return h, eta
+            lo = np.where(r < 0.0, np.maximum(lo, h), lo)
+            hi = np.where(r > 0.0, np.minimum(hi, h), hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                hn = np.where(np.isfinite(dr) & (dr != 0.0), h - r / dr, np.nan)
+            out = ~((lo < hn) & (hn < hi))       # outside the bracket: bisect, or expand it
+            expand = 2.0 * np.maximum(np.maximum(lo, -r), 1e-300)
+            hn = np.where(out, np.where(np.isfinite(hi), 0.5 * (lo + hi), expand), hn)
+            stalled = (hn == h) & ~done
+            if np.any(stalled & (np.abs(r) > self.stall_tol * h)):
+                break
+            done |= stalled
+            h = np.where(done, h, hn)
+        worst = int(np.argmax(np.where(done, 0.0, np.abs(r) / np.maximum(h, 1e-300))))
+        raise SolverError("KLP viscous update did not converge",
+                          f"{it} sweeps, {int((~done).sum())} points left; point {worst}: "
+                          f"h = {h[worst]!r}, residual {r[worst]!r}, dt = {dt[worst]!r}")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -51,6 +51,8 @@ class StepInfo:
     kkt: float = 0.0
     decrement: float = 0.0
     coupled_fallback: bool = False
+    #: solves of the step: 1, or more for a KLP material's lagged viscous data
+    lagged: int = 1
     #: work of the coupled solve (:class:`~ngvpf.solvers.CoupledInfo`): factorisations,
     #: halvings, short_steps, chords, negative_curvature, local_iterations, local_failures;
     #: after a fallback to the alternation those of the failed coupled solve; empty for a
@@ -73,11 +75,15 @@ class PhaseFieldModel:
         Boundaries where ``d`` is prescribed ("" for none).
     modulus_factor : CoefficientFunction or float
         ``m(x)`` multiplying both elastic energies (a weak spot).
+    law : KLPMaterial or None
+        A Kumar-Lopez-Pamies material in the units of the run
+        (:meth:`ngvpf.params.CuttingRun.law`) in place of the Gaussian energies; ``material``
+        is then its linearisation (``beta, tau``) and holds the damage constants.
     """
 
     def __init__(self, mesh, kinematics, material: Material, discretisation: Discretisation,
                  solver: Solver, u_dirichlet: dict, d_dirichlet: str = "",
-                 modulus_factor=1.0):
+                 modulus_factor=1.0, law=None):
         self.mesh, self.kin, self.mat = mesh, kinematics, material
         self.disc, self.solver = discretisation, solver
         self.timers = Timers()
@@ -85,7 +91,7 @@ class PhaseFieldModel:
         self.compiler = FormCompiler(solver.backend.compile)
         self.p1 = P1Membrane.of(mesh, st.V, kinematics, discretisation.order_u)
         self.functional = IncrementalFunctional(st, kinematics, material, modulus_factor,
-                                                self.compiler, solver.scheme.time, self.p1)
+                                                self.compiler, solver.scheme.time, self.p1, law)
         scheme = PaperScheme if solver.scheme.viscous == "rk5" else StaggeredScheme
         self.staggered = scheme(self)
         self.coupled = (CoupledScheme(self)
@@ -163,8 +169,10 @@ class PhaseFieldModel:
     def prepare_step(self, dt: float, dt_prev: float | None = None) -> None:
         """The data of a step of length ``dt`` from the stored state (``dt_prev``: the previous
         step of the same phase, for BDF2)."""
+        t0 = time.perf_counter()
         self.functional.prepare_step(dt, dt_prev,
                                      explicit_cv=isinstance(self.staggered, PaperScheme))
+        self.timers.cv_update += time.perf_counter() - t0
         self.staggered.begin_step(dt)
 
     def solve_u(self) -> NewtonInfo:
@@ -196,15 +204,33 @@ class PhaseFieldModel:
         self.u_start.data = self.u.vec
         self.d_start.data = self.d.vec
         lower = self.d_n.vec.FV().NumPy().copy()
+        tol = self.solver.tolerances
+        for j in range(1, tol.lagged_maxit + 1):
+            info = self._solve(info, lower, damage, negative_curvature)
+            # a KLP material: its step ratio and viscosity at the points, held in the solve,
+            # for the solution; solved again until they no longer move (Gaussian: 0 at once)
+            t0 = time.perf_counter()
+            moved = self.functional.update_lagged()
+            self.timers.cv_update += time.perf_counter() - t0
+            info.lagged = j
+            if moved <= tol.lagged_tol:
+                return self._finish_step(info, lower)
+        raise SolverError("the KLP material's viscous data did not settle",
+                          f"{tol.lagged_maxit} solves of the step, last relative change "
+                          f"{moved:.3e} > solver.tolerances.lagged_tol = {tol.lagged_tol:.1e}")
+
+    def _solve(self, info: StepInfo, lower, damage: bool, negative_curvature: bool) -> StepInfo:
+        """One solve of the step's incremental problem from the current fields: coupled (a
+        failure redone by the alternation from the start of the step), or the alternation."""
         if self.coupled is not None and damage:
             try:
                 cinfo = self.coupled.solve(lower, negative_curvature)
                 info.staggered = 0
-                info.newton = cinfo.iterations
+                info.newton += cinfo.iterations
                 info.newton_per_solve.append(cinfo.iterations)
                 info.decrement = cinfo.decrement
                 info.coupled_work = {k: getattr(cinfo, k) for k in COUPLED_WORK}
-                return self._finish_step(info, lower)
+                return info
             except SolverError as err:
                 # indefinite or stalled: redo the step with the alternation; if that fails too,
                 # its error names both failures.  The failed solve's work stays in the row.
@@ -213,12 +239,11 @@ class PhaseFieldModel:
                 self.u.vec.data = self.u_start
                 self.d.vec.data = self.d_start
                 try:
-                    return self._finish_step(self.staggered.alternate(info, lower, damage),
-                                             lower)
+                    return self.staggered.alternate(info, lower, damage)
                 except SolverError as err2:
                     raise SolverError(f"{err2.reason} (after coupled: {err.reason})",
                                       f"{err2.detail}; coupled: {err.detail}") from err2
-        return self._finish_step(self.staggered.alternate(info, lower, damage), lower)
+        return self.staggered.alternate(info, lower, damage)
 
     def _finish_step(self, info: StepInfo, lower) -> StepInfo:
         if not self.staggered.updates_cv_in_solve:

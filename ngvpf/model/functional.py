@@ -10,6 +10,11 @@ Step ``t_n -> t_n + dt`` with ``h = dt/tau`` (``docs/model.md``, section 4)::
 ``psi_neq^h`` the non-equilibrium energy with the viscous strain condensed out
 (:func:`ngvpf.energies.psi_neq_incremental`), ``m(x)`` an optional modulus factor, ``d*`` and
 ``dt`` the backward-Euler or BDF2 target and step of the damage rate.
+
+With a Kumar-Lopez-Pamies material (``law``, :mod:`ngvpf.materials.klp`) ``psi_eq`` and
+``psi_neq^h`` are its energies, the latter with the step ratio and the dissipation
+coefficient of each point held (:func:`ngvpf.materials.klp.psi_neq_incremental`); they follow
+the solution by a fixed-point iteration (:meth:`IncrementalFunctional.update_lagged`).
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ import numpy as np
 
 from .. import energies
 from ..forms import PatchForm, SplitEnergyForm
+from ..materials import klp
 from ..viscous import bdf2_weights, step_ratio
 
 if TYPE_CHECKING:
@@ -35,8 +41,10 @@ class IncrementalFunctional:
     some of them."""
 
     def __init__(self, state, kinematics, material, modulus_factor, compiler, time_scheme: str,
-                 p1=None):
+                 p1=None, law=None):
         self.state, self.kin, self.mat = state, kinematics, material
+        #: the KLP material in the units of the run, or None (the Gaussian energies)
+        self.law = law
         # the material constants enter the forms as Parameters, not as literals: the C++
         # kernels of a form are then the same for every material, so that the compiler cache
         # (compiling.compile_cache) serves one compilation to every case of a sweep
@@ -62,6 +70,13 @@ class IncrementalFunctional:
         self.rates_new = (0.0, 0.0)
         self.forms: dict = {}
         self.W_q = ngs.GridFunction(self.cv.scalar_space, name="W")
+        if law is not None:
+            # the KLP material's lagged data: c = eta_K/(2 dt_q) at the points, and the
+            # per-point viscous step dt_q (dt, or a BDF2 step's normalised one)
+            self.c_q = ngs.GridFunction(self.cv.scalar_space, name="klp_c")
+            self.eta_q = ngs.GridFunction(self.cv.scalar_space, name="klp_eta")
+            self.eta_q.vec[:] = law.eta0
+            self._dt_q = np.zeros(len(self.c_q.vec))
         self._pts = ngs.GridFunction(self.cv.scalar_space)
         self._c_gf = ngs.GridFunction(self.cv.space)
         self._build_ledger()
@@ -78,11 +93,26 @@ class IncrementalFunctional:
     def elastic_energy_density(self, C, neq: bool = True) -> ngs.CoefficientFunction:
         """``psi_eq(C) + psi_neq^h(C; Cv_n)`` (the undegraded incremental density ``W``); with
         ``neq = False`` only ``psi_eq`` (relaxed state, elastic limit tau = 0)."""
+        if self.law is not None:
+            W = klp.psi_eq(C, self.law)
+            if neq and self.law.viscous:
+                W = W + klp.psi_neq_incremental(C, self.cv.tensor_base(), self.cv.h_q,
+                                                self.c_q, self.law)
+            return W
         W = energies.psi_eq(C)
         if neq and self.mat.beta > 0:
             W = W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.beta,
                                                  self.cv.h_q)
         return W
+
+    def psi_eq(self, C) -> ngs.CoefficientFunction:
+        """The material's equilibrium energy."""
+        return energies.psi_eq(C) if self.law is None else klp.psi_eq(C, self.law)
+
+    def psi_neq(self, C, Cv) -> ngs.CoefficientFunction:
+        """The material's non-equilibrium energy."""
+        return (energies.psi_neq(C, Cv, self.beta) if self.law is None
+                else klp.psi_neq(C, Cv, self.law))
 
     def cached(self, key, build) -> Any:
         if key not in self.forms:
@@ -197,6 +227,33 @@ class IncrementalFunctional:
             return
         h = step_ratio(dt, self.mat.tau) if self.cv_mode == "evolve" else 0.0
         self.cv.prepare(h, (alpha, cn, cp) if bdf2 else None)
+        if self.law is not None and self.cv_mode == "evolve":
+            # the Gaussian step ratio of the linearised material is dt_q/tau at every point
+            self._dt_q[:] = self.cv._base_arrays()[1] * self.mat.tau
+            self.update_lagged()
+
+    def update_lagged(self) -> float:
+        """The KLP material's step ratio ``h`` and coefficient ``c = eta_K/(2 dt_q)`` at every
+        point for the current displacement (:class:`ngvpf.materials.klp.FieldUpdate`); returns
+        their largest relative change (0 for the Gaussian material, whose ``h`` does not
+        depend on the state, or when ``Cv`` does not evolve)."""
+        if self.law is None or self.cv_mode != "evolve" or not self.law.viscous:
+            return 0.0
+        upd = self.cached(("klp_update",), lambda: klp.FieldUpdate(
+            self.law, self.strain()[1], self.cv.tensor_base(), self.cv.scalar_space,
+            self.compile))
+        hq = self.cv._base_arrays()[1]
+        h, eta = upd(self._dt_q, hq.copy())
+        c = self.c_q.vec.FV().NumPy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c_new = np.where(self._dt_q > 0, 0.5 * eta / self._dt_q, 0.0)
+            moved = max(float(np.max(np.abs(h - hq) / np.maximum(h, 1e-300), initial=0.0)),
+                        float(np.max(np.abs(c_new - c) / np.maximum(c_new, 1e-300),
+                                     initial=0.0)))
+        hq[:] = h
+        c[:] = c_new
+        self.eta_q.vec.FV().NumPy()[:] = eta
+        return moved
 
     def update_viscous(self) -> None:
         """``Cv`` at the end of the step for the current ``u``, by the implicit update of the
@@ -232,16 +289,18 @@ class IncrementalFunctional:
         beta = self.beta
         zero = ngs.CoefficientFunction(0.0)
         w0, w1, w2 = self.rate_w
-        e_eq = g * energies.psi_eq(C)
+        e_eq = g * self.psi_eq(C)
         e_neq = d_v = p_v = zero
         if mat.beta > 0:
             cv, cvn, cvp = self.cv.tensor(), self.cv.tensor_n(), self.cv.tensor_prev()
-            e_neq = self.neq_on * g * energies.psi_neq(C, cv, beta)
-            d_v = self.neq_on * g * (energies.psi_neq(C, cvn, beta) - energies.psi_neq(C, cv, beta))
+            e_neq = self.neq_on * g * self.psi_neq(C, cv)
+            d_v = self.neq_on * g * (self.psi_neq(C, cvn) - self.psi_neq(C, cv))
             if math.isfinite(mat.tau):
                 cvdot = cv.scale(w0) + cvn.scale(w1) + cvp.scale(w2)
-                p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, beta, self.tau,
-                                                                      g)
+                # P_v = eta/2 (Cv^-1 Cv_dot) : (Cv_dot Cv^-1) with eta = beta tau, or the KLP
+                # material's eta_K at the points
+                visc = (beta, self.tau) if self.law is None else (self.eta_q, 1.0)
+                p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, *visc, g)
         e_f = d_d = zero
         if mat.damage:
             gd = ngs.Grad(st.d)
@@ -253,9 +312,9 @@ class IncrementalFunctional:
         self._ledger_gf = None            # point values of the densities (when not integrated)
         self.weights = self.cv.weights()
         self.ledger_order = self._integrate_order()
-        psi = energies.psi_eq(C)
+        psi = self.psi_eq(C)
         if mat.beta > 0:
-            psi = psi + self.neq_on * energies.psi_neq(C, self.cv.tensor(), beta)
+            psi = psi + self.neq_on * self.psi_neq(C, self.cv.tensor())
         self._psi_cf = (self.m * psi).Compile() if fast else self.m * psi
 
     def _integrate_order(self) -> int | None:

@@ -26,7 +26,7 @@ class BarProblem(LoadedProblem):
     """
 
     def __init__(self, material: Material, geometry: BarGeometry, discretisation: Discretisation,
-                 solver: Solver, mesh=None):
+                 solver: Solver, mesh=None, law=None):
         self.geom = geometry
         self.material = material
         self.mesh = bar_mesh(geometry) if mesh is None else mesh
@@ -36,7 +36,7 @@ class BarProblem(LoadedProblem):
         self.model = PhaseFieldModel(
             self.mesh, BarKinematics, material, discretisation, solver,
             u_dirichlet={"dirichlet": "left|right"},
-            d_dirichlet="left|right" if material.damage else "", modulus_factor=m)
+            d_dirichlet="left|right" if material.damage else "", modulus_factor=m, law=law)
         V = self.model.V
         self.z = ngs.GridFunction(V)          # 1 at the loaded end, 0 elsewhere
         self.z.Set(1.0, definedon=self.mesh.Boundaries("right"))
@@ -127,7 +127,7 @@ class BarCase(Case):
     def __init__(self, config, mesh=None):
         self.config = config
         self.problem = BarProblem(config.material, config.geometry, config.discretisation,
-                                  config.solver, mesh=mesh)
+                                  config.solver, mesh=mesh, law=config.law())
 
     # -- phases --------------------------------------------------------------------------------
     def phases(self) -> list[Phase]:

@@ -36,14 +36,14 @@ class MembraneProblem(LoadedProblem):
     """Fields, boundary conditions and measurements of the half specimen."""
 
     def __init__(self, material: Material, geometry: MembraneGeometry,
-                 discretisation: Discretisation, solver: Solver, mesh=None):
+                 discretisation: Discretisation, solver: Solver, mesh=None, law=None):
         self.geom = geometry
         self.material = material
         self.mesh = membrane_mesh(geometry) if mesh is None else mesh
         self.model = PhaseFieldModel(
             self.mesh, MembraneKinematics, material, discretisation, solver,
             u_dirichlet={"dirichletx": "clamp|crack|ligament", "dirichlety": "clamp|top|bottom"},
-            d_dirichlet="crack" if material.damage else "")
+            d_dirichlet="crack" if material.damage else "", law=law)
         W = geometry.half_width
         V = self.model.V
         self.z = ngs.GridFunction(V)            # unit x-displacement of the clamp
@@ -131,7 +131,8 @@ class CuttingCase(Case):
     def __init__(self, config, mesh=None):
         self.config = config
         self.problem = MembraneProblem(config.material, config.geometry,
-                                       config.discretisation, config.solver, mesh=mesh)
+                                       config.discretisation, config.solver, mesh=mesh,
+                                       law=config.law())
         self.problem.tip_level = config.loading.tip_level
         g = config.geometry
         self.ubar_pre = g.half_width * (config.loading.lambda_pre - 1.0)
@@ -283,7 +284,7 @@ class PrenotchedCase(Case):
         self.config = config
         ld, g = config.loading, config.geometry
         self.problem = p = MembraneProblem(config.material, g, config.discretisation,
-                                           config.solver, mesh=mesh)
+                                           config.solver, mesh=mesh, law=config.law())
         p.tip_level = ld.tip_level
         m = p.model
         p.set_d_boundary(1.0)
