@@ -63,9 +63,9 @@ def parse_variant(items: list[str]) -> tuple[str, list[tuple[str, str]]]:
 
 
 def study_names(text: str) -> list[str]:
-    from ngvpf.studies import STUDIES
+    from ngvpf.studies import PAPER_STUDIES, STUDIES
     if text == "all":
-        return list(STUDIES)
+        return list(PAPER_STUDIES)
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in STUDIES]
     if bad:

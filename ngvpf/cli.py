@@ -294,9 +294,9 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_study(args) -> int:
-    from .studies import STUDIES
+    from .studies import PAPER_STUDIES, STUDIES
     if args.study == "all":
-        names = list(STUDIES)
+        names = list(PAPER_STUDIES)
         root = args.out or Path("results")
         for name in names:
             code = _one_study(STUDIES[name], args, Path(root) / name, axes={}, options={})

@@ -277,13 +277,19 @@ def load(path: Path,
 def changed(config, overrides: Iterable[tuple[str, Any]]) -> BarRun | CuttingRun | PrenotchedRun:
     """``config`` with ``overrides`` (``(dotted key, value)``), validated again.  A change of a
     physical constant derives the material's ``beta, chi, tau`` anew (unless the overrides set
-    them too)."""
+    them too); a change of the ``[klp]`` material derives ``mu_eq, mu_neq, tau_v`` anew as
+    well."""
     overrides = list(overrides)
     if not overrides:
         return config
     data = config.to_dict()
     keys = {k for k, _ in overrides}
-    if isinstance(data.get("physical"), dict) and any(k.startswith("physical.") for k in keys):
+    if isinstance(data.get("klp"), dict) and any(k.startswith("klp.") for k in keys):
+        # the scales that the material gives follow its change
+        data["physical"] = {k: v for k, v in data["physical"].items()
+                            if k not in ("mu_eq", "mu_neq", "tau_v") or f"physical.{k}" in keys}
+    if isinstance(data.get("physical"), dict) and any(k.startswith(("physical.", "klp."))
+                                                      for k in keys):
         data["material"] = {k: v for k, v in data["material"].items()
                             if k not in ("beta", "chi", "tau") or f"material.{k}" in keys}
     return from_mapping(data, overrides)

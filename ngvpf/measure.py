@@ -225,7 +225,22 @@ def release_drift(a, q, a0: float, a1: float) -> tuple[float, float, float]:
     return g1, g2, (g2 - g1) / g if g else math.nan
 
 
-def tearing_energy_analytic(lambda_pre: float, width: float, thickness: float = 1.0) -> float:
-    """Eq. (25): ``Gamma = b w/2 (lambda^2 + lambda^-2 - 2)`` for the width ``b`` (use the
-    half width for the half domain)."""
-    return 0.5 * width * thickness * (lambda_pre ** 2 + lambda_pre ** -2 - 2.0)
+def pure_shear_energy(lambda_pre: float, law=None) -> float:
+    """The equilibrium energy of pure shear at the stretch ``lambda_pre``
+    (``F = diag(lambda, 1, 1/lambda)``): ``1/2 (lambda^2 + lambda^-2 - 2)`` for the Gaussian
+    material, ``psi_eq(I1 = lambda^2 + 1 + lambda^-2)`` of a KLP material ``law`` (in the
+    units of the run, :meth:`ngvpf.params.CuttingRun.law`)."""
+    if law is None:
+        return 0.5 * (lambda_pre ** 2 + lambda_pre ** -2 - 2.0)
+    from .kinematics import Sym3
+    from .materials import klp
+    return float(klp.psi_eq(Sym3(lambda_pre ** 2, 0.0, 1.0, lambda_pre ** -2), law))
+
+
+def tearing_energy_analytic(lambda_pre: float, width: float, thickness: float = 1.0,
+                            law=None) -> float:
+    """Eq. (25) and its generalisation: ``Gamma = b w psi_ps(lambda)``, the pure-shear energy
+    (:func:`pure_shear_energy`) of the relaxed pre-stretch per unit length of the crack, for
+    the width ``b`` (use the half width for the half domain); ``b w/2 (lambda^2 + lambda^-2 -
+    2)`` for the Gaussian material."""
+    return width * thickness * pure_shear_energy(lambda_pre, law)

@@ -27,6 +27,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from .measure import pure_shear_energy
+
 
 class ParameterError(ValueError):
     """A parameter has a wrong type, an unknown name or lies outside its allowed range.
@@ -431,7 +433,7 @@ class Tolerances(_Params):
     pdas_maxit: int = 60
     cv_tol: float = 1e-6
     cv_maxit: int = 100
-    lagged_tol: float = 1e-6
+    lagged_tol: float = 1e-3
     lagged_maxit: int = 50
 
     def __post_init__(self):
@@ -1197,7 +1199,7 @@ class CuttingRun(_Run):
     def __post_init__(self):
         self._check_run("cutting")
         lam = self.loading.lambda_pre
-        psi_pre = 0.5 * (lam ** 2 + lam ** -2 - 2)
+        psi_pre = pure_shear_energy(lam, self.law())
         if self.material.damage and psi_pre >= 0.75 * self.material.chi:
             raise ParameterError(
                 f"loading.lambda_pre = {lam!r} stores psi_pre = {psi_pre:.4g} >= "

@@ -383,3 +383,26 @@ def scaling_steps(cases: dict, path=None) -> Figure:
     ax.set_ylabel("wall time [s]")
     ax.legend(fontsize=7)
     return _done(fig, path)
+
+
+def klp_speed_prestretch(rows, path=None) -> Figure:
+    """The KLP cutting study: (a) steady crack speed in mm/s and (b) tearing energy in J/m^2
+    against lambda_pre, VHB 4910 beside the neo-Hookean material of its linearisation; in (b)
+    each material's pure-shear energy release (eq. (25) and its generalisation) dashed."""
+    fig, (ax, bx) = _subplots(1, 2, figsize=(11, 4))
+    labels = {"klp": "VHB 4910 (KLP)", "neohooke": "neo-Hookean, same linearisation"}
+    for (name, rs), colour in zip(sorted(_by(rows, "material").items()), ("C0", "C1")):
+        rs = sorted(rs, key=lambda r: r["lambda_pre"])
+        run = [r for r in rs if r.get("speed_mm_s") is not None]
+        ax.plot([r["lambda_pre"] for r in run], [r["speed_mm_s"] for r in run], "o-",
+                color=colour, label=labels.get(name, name))
+        gam = [r for r in rs if r.get("tearing_energy_J_m2") is not None]
+        bx.plot([r["lambda_pre"] for r in gam], [r["tearing_energy_J_m2"] for r in gam], "o-",
+                color=colour, label=f"{labels.get(name, name)}: run")
+        bx.plot([r["lambda_pre"] for r in rs], [r["tearing_energy_analytic_J_m2"] for r in rs],
+                "*--", color=colour, label="pure-shear release")
+    ax.set_xlabel("$\\lambda_{pre}$"), ax.set_ylabel("steady crack speed [mm/s]")
+    bx.set_xlabel("$\\lambda_{pre}$"), bx.set_ylabel("tearing energy $\\Gamma$ [J/m$^2$]")
+    ax.legend(fontsize=8), bx.legend(fontsize=7)
+    ax.set_title("(a) crack speed"), bx.set_title("(b) tearing energy")
+    return _done(fig, path)

@@ -33,6 +33,7 @@ class Timers:
 
     assembly: float = 0.0
     factorisation: float = 0.0
+    #: the viscous strain: the step's base tensor, a KLP material's point data, the update
     cv_update: float = 0.0
     damage: float = 0.0
     other: float = 0.0

@@ -85,8 +85,8 @@ def test_field_update_is_the_point_update_at_every_point(square_mesh):
 def membrane_step(law, lagged_maxit=50, dt=0.5):
     """One step of an undamaged square membrane (sides 1, netgen h 0.25, P2) of the VHB
     material, left edge held, right edge moved by (0.6, 0.15 y) (a non-homogeneous strain),
-    from rest.  Returns the model and the step's info, or the error of a step that did not
-    settle (``lagged_maxit``)."""
+    from rest, its viscous data settled to 1e-6.  Returns the model and the step's info, or
+    the error of a step that did not settle (``lagged_maxit``)."""
     from netgen.occ import OCCGeometry, Rectangle, X
 
     from ngvpf.solvers import SolverError
@@ -95,7 +95,8 @@ def membrane_step(law, lagged_maxit=50, dt=0.5):
     shape.edges.Max(X).name = "right"
     mesh = ngs.Mesh(OCCGeometry(shape, dim=2).GenerateMesh(maxh=0.25))
     solver = Solver().changed(scheme={"time": "euler", "coupling": "staggered"},
-                              tolerances={"newton_tol": 1e-12, "lagged_maxit": lagged_maxit})
+                              tolerances={"newton_tol": 1e-12, "lagged_tol": 1e-6,
+                                          "lagged_maxit": lagged_maxit})
     m = PhaseFieldModel(mesh, MembraneKinematics, physical_of(VHB).material(),
                         Discretisation(order_u=2), solver,
                         u_dirichlet={"dirichlet": "left|right"}, law=law)
@@ -185,8 +186,9 @@ def test_gaussian_special_case_gives_the_models_bar_rupture():
 
 def test_klp_section_derives_the_physical_scales_and_refuses_bad_input(tmp_path):
     """``[klp]`` alone (VHB 4910) with G_c, l_f, tau_d gives mu_eq, mu_neq, tau_v and the
-    linearised material; a contradiction, a missing ``[physical]``, the explicit viscous
-    scheme and a unit in a scaled material are refused with their key."""
+    linearised material, also after a change of the material; a contradiction, a missing
+    ``[physical]``, the explicit viscous scheme and a unit in a scaled material are refused
+    with their key."""
     from ngvpf import config
     path = tmp_path / "vhb.toml"
     path.write_text('kind = "cutting"\n[physical]\nG_c = "219 J/m^2"\nl_f = "1 mm"\n'
@@ -200,6 +202,11 @@ def test_klp_section_derives_the_physical_scales_and_refuses_bad_input(tmp_path)
     law = cfg.law()
     assert law.unit == "1" and law.shear_modulus == pytest.approx(1.0)
     assert law.relaxation_time == pytest.approx(cfg.material.tau)
+    # a change of the material derives the scales and the linearisation anew
+    stiff = config.changed(cfg, [("klp.m2", "30 kPa")])
+    assert stiff.physical.mu_neq == pytest.approx(35420.0)
+    assert stiff.material.beta == pytest.approx(35.42 / 14.62)
+    assert config.changed(stiff, [("klp.m2", VHB.m2)]) == cfg
     with pytest.raises(ParameterError) as e:
         CuttingRun(klp=VHB)
     assert e.value.key == "physical"
@@ -211,3 +218,34 @@ def test_klp_section_derives_the_physical_scales_and_refuses_bad_input(tmp_path)
     assert e.value.key == "solver.scheme.viscous"
     with pytest.raises(Exception, match="plain numbers"):
         KLPMaterial(mu1="1 kPa", unit="1")
+
+
+@pytest.mark.slow
+def test_quick_vhb_cutting_regression():
+    """The study's VHB 4910 cutting run on the reduced specimen (lambda_pre = 2.5, tau = 0.1,
+    chi = 15) to a = 6, beside the neo-Hookean material of its linearisation."""
+    from ngvpf.studies.cutting_klp import cutting_klp
+    runs = {}
+    for name, klp_on in (("klp", True), ("neohooke", False)):
+        cfg = cutting_klp(2.5, klp=klp_on, quick=True)
+        runs[name] = run(cfg.replace(loading=cfg.loading.replace(a_stop=6.0)), None)
+    s, n = runs["klp"].summary, runs["neohooke"].summary
+    assert s["status"] == n["status"] == "ok"
+    rows = [r for r in runs["klp"].history if r["phase"] == "propagation"]
+    # the step is solved again until the viscous data settle: more than once on average
+    assert np.mean([r["lagged"] for r in rows]) > 1.5
+    # energy balance with the KLP dissipation: better than 1 % (measured 0.66 %)
+    assert s["energy_balance_error"] < 0.01
+    # the pure-shear release of VHB 4910 at 2.5 is 5.6 % below the neo-Hookean one
+    assert s["tearing_energy_analytic"] == pytest.approx(0.944 * n["tearing_energy_analytic"],
+                                                         rel=1e-3)
+    # the VHB crack is the slower one (measured: 2.80 against 1.18 to a = 6)
+    assert s["t_final"] > 1.5 * n["t_final"]
+    # regression: the data settle to lagged_tol = 1e-3, which moves a run by up to 2e-6
+    # (docs/materials.md); a machine whose round-off changes a count of solves moves it as
+    # much, so 1e-4 leaves room and still sees any change of the model
+    gold = {"a_final": 6.054629401115826, "t_final": 2.7987758611291733,
+            "stress_end": 2.1327160141166304}
+    got = {**s, "stress_end": runs["klp"].history[-1]["stress"]}
+    for k, v in gold.items():
+        assert got[k] == pytest.approx(v, rel=1e-4), k

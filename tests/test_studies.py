@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from ngvpf import results
-from ngvpf.studies import STUDIES, cutting
+from ngvpf.studies import PAPER_STUDIES, STUDIES, cutting
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,6 +38,7 @@ SMALLEST = {
     "prenotched_tau01": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
     "prenotched_tau100": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
     "klp_homogeneous": ["--levels", "3"],
+    "cutting_klp": ["--set", "loading.a_stop=5.5"],
 }
 #: the report files of each study
 REPORTS = {
@@ -51,6 +52,7 @@ REPORTS = {
     "prenotched_tau01": ["stress_stretch_tau0.1.png", "powers_tau0.1.png", "prenotched.csv"],
     "prenotched_tau100": ["stress_stretch_tau100.png", "prenotched.csv"],
     "klp_homogeneous": ["klp_homogeneous.png", "convergence.csv"],
+    "cutting_klp": ["klp_speed_prestretch.png", "speed_klp.csv"],
 }
 
 
@@ -77,14 +79,17 @@ def test_each_study_command_runs_end_to_end(name, tmp_path):
 
 
 def test_study_all_runs_every_study_in_order(monkeypatch, tmp_path):
-    """``ngvpf study all`` runs each study once, into OUT/<study>, with the options given."""
+    """``ngvpf study all`` runs each study of the paper once, into OUT/<study>, with the
+    options given."""
     from ngvpf import cli
     calls = []
     monkeypatch.setattr(cli, "_one_study",
                         lambda study, args, out, axes, options: calls.append(
                             (study.name, Path(out), args.quick, args.jobs)) or 0)
     assert cli.main(["study", "all", "--quick", "--jobs", "2", "--out", str(tmp_path)]) == 0
-    assert calls == [(n, tmp_path / n, True, 2) for n in STUDIES]
+    assert calls == [(n, tmp_path / n, True, 2) for n in PAPER_STUDIES]
+    # every study of the paper, and those beyond it by name only
+    assert set(STUDIES) - set(PAPER_STUDIES) == {"klp_homogeneous", "cutting_klp"}
 
 
 def test_bar_relaxation_quick(tmp_path):

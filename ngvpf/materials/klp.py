@@ -245,13 +245,19 @@ class KLPMaterial(_Params):
 
 @dataclass(frozen=True)
 class KLPSection(KLPMaterial):
-    """The ``[klp]`` section of a run: a :class:`KLPMaterial` (same fields, defaults VHB 4910)
-    in place of the Gaussian energies of ``[material]``.  The run needs ``[physical]``, whose
-    ``mu_eq``, ``mu_neq`` and ``tau_v`` follow from this section (the linearised material that
-    ``material.beta, tau`` describe); the damage constants stay in ``[material]`` and
-    ``[physical]``."""
+    """The Kumar-Lopez-Pamies material of a run in place of the Gaussian energies of
+    ``[material]`` (the fields of ``KLPMaterial``, defaults VHB 4910).  The run needs
+    ``[physical]``, whose ``mu_eq``, ``mu_neq`` and ``tau_v`` follow from this section (the
+    linearised material that ``material.beta, tau`` describe); the damage constants stay in
+    ``[material]`` and ``[physical]``.
+    """
 
     SECTION: ClassVar[str] = "klp"
+
+
+# the parameters of the section are those of the material (their docs: the TOML comments)
+KLPSection.__doc__ = (KLPSection.__doc__.rstrip() + "\n\n"
+                      + KLPMaterial.__doc__[KLPMaterial.__doc__.index("    Parameters"):])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -399,7 +405,9 @@ class FieldUpdate:
     of the step: the safeguarded Newton iteration of :class:`ImplicitUpdate`, vectorised over
     the points, its residual and tangent interpolated from two compiled expressions (the
     invariants ``q`` of ``Cv(h)`` with ``dq/dh``, and ``k(q)`` with ``dk/dq``, each by
-    ``Diff``).  ``dt_q`` is per point (a BDF2 step's normalised step, see
+    ``Diff``).  A point is done when its residual or its Newton correction is below ``tol h``
+    (its ``eta_K`` is then that of the last evaluation, off by a relative ``tol``).  ``dt_q``
+    is per point (a BDF2 step's normalised step, see
     :func:`ngvpf.energies.bdf2_viscous_base`).
 
     Parameters
@@ -413,10 +421,12 @@ class FieldUpdate:
     compile : callable
         Compiles a CoefficientFunction (:class:`~ngvpf.model.compiling.FormCompiler`).
     tol, maxit, stall_tol : float, int, float
-        As in :class:`ImplicitUpdate`.
+        As in :class:`ImplicitUpdate`; ``tol`` 1e-9 by default, far below the relative change
+        at which a phase-field step stops iterating these data
+        (``solver.tolerances.lagged_tol``).
     """
 
-    def __init__(self, mat: KLPMaterial, C: Sym3, B: Sym3, space, compile, tol: float = 1e-12,
+    def __init__(self, mat: KLPMaterial, C: Sym3, B: Sym3, space, compile, tol: float = 1e-9,
                  maxit: int = 60, stall_tol: float = 1e-8):
         self.mat, self.tol, self.maxit, self.stall_tol = mat, tol, maxit, stall_tol
         self.h = ngs.GridFunction(space, name="klp_h")
@@ -484,7 +494,14 @@ class FieldUpdate:
             if np.any(stalled & (np.abs(r) > self.stall_tol * h)):
                 break
             done |= stalled
+            # a Newton correction below the tolerance ends the point's iteration: its residual
+            # after the correction is of the correction's square (no sweep to check it)
+            last = ~done & ~out & (np.abs(hn - h) <= self.tol * np.abs(hn))
             h = np.where(done, h, hn)
+            done |= last
+            if done.all():
+                self.iterations = it
+                return h, eta
         worst = int(np.argmax(np.where(done, 0.0, np.abs(r) / np.maximum(h, 1e-300))))
         raise SolverError("KLP viscous update did not converge",
                           f"{it} sweeps, {int((~done).sum())} points left; point {worst}: "

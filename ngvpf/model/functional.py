@@ -226,10 +226,17 @@ class IncrementalFunctional:
             self.cv.prepare(0.0)
             return
         h = step_ratio(dt, self.mat.tau) if self.cv_mode == "evolve" else 0.0
+        lagged = self.law is not None and self.cv_mode == "evolve"
+        if lagged:
+            h_last, dt_last = self.cv._base_arrays()[1].copy(), self._dt_q.copy()
         self.cv.prepare(h, (alpha, cn, cp) if bdf2 else None)
-        if self.law is not None and self.cv_mode == "evolve":
-            # the Gaussian step ratio of the linearised material is dt_q/tau at every point
-            self._dt_q[:] = self.cv._base_arrays()[1] * self.mat.tau
+        if lagged:
+            # the Gaussian step ratio of the linearised material is dt_q/tau at every point;
+            # the KLP one starts from the last step's, in proportion to the step
+            hq = self.cv._base_arrays()[1]
+            self._dt_q[:] = hq * self.mat.tau
+            with np.errstate(divide="ignore", invalid="ignore"):
+                hq[:] = np.where(dt_last > 0, h_last * self._dt_q / dt_last, hq)
             self.update_lagged()
 
     def update_lagged(self) -> float:

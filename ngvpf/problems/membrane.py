@@ -209,7 +209,8 @@ class CuttingCase(Case):
         lam = cfg.loading.lambda_pre
         out = {"lambda_pre": lam, "beta": cfg.material.beta, "chi": cfg.material.chi,
                "tau": cfg.material.tau, "band_h": g.band_h, "order_u": cfg.discretisation.order_u,
-               "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width),
+               "tearing_energy_analytic": measure.tearing_energy_analytic(lam, g.half_width,
+                                                                          law=cfg.law()),
                "a_final": rows[-1]["a"] if rows else g.crack_length,
                "t_final": rows[-1]["t"] if rows else 0.0,
                "a_stop": self.a_stop}

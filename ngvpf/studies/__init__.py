@@ -18,6 +18,8 @@ from .cutting import STUDY as CUTTING
 from .cutting import case_name, cutting, cutting_paper
 from .cutting_convergence import STUDY as CUTTING_CONVERGENCE
 from .cutting_fields import STUDY as CUTTING_FIELDS
+from .cutting_klp import STUDY as CUTTING_KLP
+from .cutting_klp import cutting_klp
 from .cutting_prestretch import STUDY as CUTTING_PRESTRETCH
 from .cutting_tau_beta import STUDY as CUTTING_TAU_BETA
 from .klp_homogeneous import STUDY as KLP_HOMOGENEOUS
@@ -44,14 +46,21 @@ PRESETS = {
     "prenotched_tau100": (prenotched_tau100, "pre-notched membrane stretched at lambdadot "
                                              "0.01, tau 100 (beta 5, chi 15)",
                           "prenotched_tau100"),
+    "cutting_klp": (cutting_klp, "cutting of VHB 4910 (Kumar-Lopez-Pamies, [klp]) in physical "
+                                 "units: lambda_pre 2.5, G_c 219.3 J/m^2, l_f 1 mm, tau_d = "
+                                 "tau_v/0.1 (not of the paper)", "cutting_klp"),
 }
 
 #: the studies of the paper by name, in the order ``ngvpf study all`` runs them
 STUDIES = {s.name: s for s in (RELAXATION, RUPTURE, CUTTING, CUTTING_TAU_BETA,
                                CUTTING_PRESTRETCH, CUTTING_FIELDS, CUTTING_CONVERGENCE, TAU01,
                                TAU100)}
-#: not of the paper: material-point histories of the Kumar-Lopez-Pamies material (no runs)
+#: what ``ngvpf study all`` runs: the studies of the paper, in order
+PAPER_STUDIES = tuple(STUDIES)
+#: not of the paper: material-point histories of the Kumar-Lopez-Pamies material (no runs),
+#: and its cutting runs beside the neo-Hookean material of its linearisation
 STUDIES[KLP_HOMOGENEOUS.name] = KLP_HOMOGENEOUS
+STUDIES[CUTTING_KLP.name] = CUTTING_KLP
 
 
 def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | PrenotchedRun:
@@ -64,6 +73,7 @@ def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | Pr
     return PRESETS[name][0](quick=quick, **params)
 
 
-__all__ = ["Axis", "PRESETS", "STUDIES", "Study", "case_name", "cutting", "cutting_paper",
+__all__ = ["Axis", "PAPER_STUDIES", "PRESETS", "STUDIES", "Study", "case_name", "cutting", "cutting_klp",
+           "cutting_paper",
            "bar_relaxation", "bar_rupture", "prenotched_tau01", "prenotched_tau100", "preset",
            "replot_study", "run_study"]
