@@ -73,7 +73,6 @@ def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | Pr
     return PRESETS[name][0](quick=quick, **params)
 
 
-__all__ = ["Axis", "PAPER_STUDIES", "PRESETS", "STUDIES", "Study", "case_name", "cutting", "cutting_klp",
-           "cutting_paper",
-           "bar_relaxation", "bar_rupture", "prenotched_tau01", "prenotched_tau100", "preset",
-           "replot_study", "run_study"]
+__all__ = ["Axis", "PAPER_STUDIES", "PRESETS", "STUDIES", "Study", "bar_relaxation",
+           "bar_rupture", "case_name", "cutting", "cutting_klp", "cutting_paper",
+           "prenotched_tau01", "prenotched_tau100", "preset", "replot_study", "run_study"]
