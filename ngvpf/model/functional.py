@@ -242,8 +242,8 @@ class IncrementalFunctional:
     def update_lagged(self) -> float:
         """The KLP material's step ratio ``h`` and coefficient ``c = eta_K/(2 dt_q)`` at every
         point for the current displacement (:class:`ngvpf.materials.klp.FieldUpdate`); returns
-        their largest relative change (0 for the Gaussian material, whose ``h`` does not
-        depend on the state, or when ``Cv`` does not evolve)."""
+        their largest relative change, weighted by ``g(d)`` (0 for the Gaussian material, whose
+        ``h`` does not depend on the state, or when ``Cv`` does not evolve)."""
         if self.law is None or self.cv_mode != "evolve" or not self.law.viscous:
             return 0.0
         upd = self.cached(("klp_update",), lambda: klp.FieldUpdate(
@@ -252,10 +252,15 @@ class IncrementalFunctional:
         hq = self.cv._base_arrays()[1]
         h, eta = upd(self._dt_q, hq.copy())
         c = self.c_q.vec.FV().NumPy()
+        # the data enter the energy times g(d): their change counts as much at a point (in a
+        # broken element, where g = k, not at all)
+        self._pts.Interpolate(self._g_cf)
+        weight = self._pts.vec.FV().NumPy()
         with np.errstate(divide="ignore", invalid="ignore"):
             c_new = np.where(self._dt_q > 0, 0.5 * eta / self._dt_q, 0.0)
-            moved = max(float(np.max(np.abs(h - hq) / np.maximum(h, 1e-300), initial=0.0)),
-                        float(np.max(np.abs(c_new - c) / np.maximum(c_new, 1e-300),
+            moved = max(float(np.max(weight * np.abs(h - hq) / np.maximum(h, 1e-300),
+                                     initial=0.0)),
+                        float(np.max(weight * np.abs(c_new - c) / np.maximum(c_new, 1e-300),
                                      initial=0.0)))
         hq[:] = h
         c[:] = c_new
@@ -323,6 +328,7 @@ class IncrementalFunctional:
         if mat.beta > 0:
             psi = psi + self.neq_on * self.psi_neq(C, self.cv.tensor())
         self._psi_cf = (self.m * psi).Compile() if fast else self.m * psi
+        self._g_cf = self.compile(self.g(st.d))
 
     def _integrate_order(self) -> int | None:
         """The order for which ``ngs.Integrate(cf, mesh, order)`` uses exactly the points of
