@@ -207,11 +207,7 @@ def convert_units(run_cls, data: dict) -> dict:
     phys = data.get("physical")
     if isinstance(data.get("klp"), Mapping) and isinstance(phys, Mapping):
         from .materials.klp import KLPSection
-        k = KLPSection.from_dict(data["klp"])
-        si = k.si_factor()
-        derived = {"mu_eq": k.shear_modulus * si, "mu_neq": (k.m1 + k.m2) * si,
-                   "tau_v": k.relaxation_time if k.viscous else 0.0}
-        phys = {**derived, **phys}
+        phys = {**KLPSection.from_dict(data["klp"]).physical_scales(), **phys}
         data = {**data, "physical": phys}
     scales = None
     if isinstance(phys, Mapping):

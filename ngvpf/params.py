@@ -416,8 +416,8 @@ class Tolerances(_Params):
         ``scheme.viscous = "rk5"``: most u-Cv alternations in one u solve, in ``[1, 10000]``.
     lagged_tol : float
         A Kumar-Lopez-Pamies material (``[klp]``): the step is solved again with the points'
-        step ratio and viscosity of its solution until their largest relative change is below
-        this value; in ``(0, 1e-2]``.
+        step ratio and viscosity of its solution until their largest relative change, weighted
+        by ``g(d)``, is below this value; in ``(0, 1e-2]``.
     lagged_maxit : int
         A Kumar-Lopez-Pamies material: most solves of one step, in ``[1, 1000]``.
     """
@@ -1124,10 +1124,7 @@ class _Run(_Params):
         if ph is None:
             raise ParameterError("a [klp] material needs a [physical] section (G_c, l_f, tau_d: "
                                  "the scales of the run)", "physical")
-        si = k.si_factor()
-        want = {"mu_eq": k.shear_modulus * si, "mu_neq": (k.m1 + k.m2) * si,
-                "tau_v": k.relaxation_time if k.viscous else 0.0}
-        for name, b in want.items():
+        for name, b in k.physical_scales().items():
             a = getattr(ph, name)
             if not (a == b or abs(a - b) <= 1e-9 * max(abs(a), abs(b))):
                 raise ParameterError(

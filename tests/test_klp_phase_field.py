@@ -29,9 +29,8 @@ VHB_RUN = VHB.scaled(VHB.shear_modulus, VHB.relaxation_time)
 
 
 def physical_of(mat: KLPMaterial, G_c=math.inf, tau_d=None) -> Physical:
-    """``[physical]`` consistent with ``mat`` (MPa numbers), l_f = 1 mm."""
-    return Physical(mu_eq=mat.shear_modulus * 1e6, mu_neq=(mat.m1 + mat.m2) * 1e6, G_c=G_c,
-                    l_f=1e-3, tau_v=mat.relaxation_time,
+    """``[physical]`` consistent with ``mat``, l_f = 1 mm."""
+    return Physical(**mat.physical_scales(), G_c=G_c, l_f=1e-3,
                     tau_d=mat.relaxation_time if tau_d is None else tau_d)
 
 

@@ -225,6 +225,14 @@ class KLPMaterial(_Params):
                                  f"{self.SECTION}.unit")
         return DIMENSIONS["stress"][self.unit]
 
+    def physical_scales(self) -> dict:
+        """The ``[physical]`` constants that the material fixes, in SI: ``mu_eq`` its shear
+        modulus, ``mu_neq = m1 + m2`` and ``tau_v`` its relaxation time at rest (0 without a
+        viscous branch)."""
+        si = self.si_factor()
+        return {"mu_eq": self.shear_modulus * si, "mu_neq": (self.m1 + self.m2) * si,
+                "tau_v": self.relaxation_time if self.viscous else 0.0}
+
     @property
     def viscous(self) -> bool:
         """Whether there is a non-equilibrium branch (``m1 + m2 > 0``)."""

@@ -36,9 +36,7 @@ def physical_of(mat: KLPSection, G_c: float = G_C, l_f: float = L_F,
                 tau_d: float | None = None) -> Physical:
     """``[physical]`` of the material ``mat`` with the damage constants ``G_c`` (J/m^2),
     ``l_f`` (m) and ``tau_d`` (s; default its relaxation time at rest over :data:`TAU`)."""
-    si = mat.si_factor()
-    return Physical(mu_eq=mat.shear_modulus * si, mu_neq=(mat.m1 + mat.m2) * si, G_c=G_c,
-                    l_f=l_f, tau_v=mat.relaxation_time,
+    return Physical(**mat.physical_scales(), G_c=G_c, l_f=l_f,
                     tau_d=mat.relaxation_time / TAU if tau_d is None else tau_d)
 
 
