@@ -93,17 +93,14 @@ class IncrementalFunctional:
     def elastic_energy_density(self, C, neq: bool = True) -> ngs.CoefficientFunction:
         """``psi_eq(C) + psi_neq^h(C; Cv_n)`` (the undegraded incremental density ``W``); with
         ``neq = False`` only ``psi_eq`` (relaxed state, elastic limit tau = 0)."""
-        if self.law is not None:
-            W = klp.psi_eq(C, self.law)
-            if neq and self.law.viscous:
-                W = W + klp.psi_neq_incremental(C, self.cv.tensor_base(), self.cv.h_q,
-                                                self.c_q, self.law)
+        W = self.psi_eq(C)
+        if not (neq and self.mat.beta > 0):
             return W
-        W = energies.psi_eq(C)
-        if neq and self.mat.beta > 0:
-            W = W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.beta,
-                                                 self.cv.h_q)
-        return W
+        if self.law is not None:
+            return W + klp.psi_neq_incremental(C, self.cv.tensor_base(), self.cv.h_q,
+                                               self.c_q, self.law)
+        return W + energies.psi_neq_incremental(C, self.cv.tensor_base(), self.beta,
+                                                self.cv.h_q)
 
     def psi_eq(self, C) -> ngs.CoefficientFunction:
         """The material's equilibrium energy."""
