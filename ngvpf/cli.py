@@ -6,6 +6,7 @@
     ngvpf resume DIR                              continue an interrupted run
     ngvpf sweep CONFIG --grid KEY=V1,V2 ...       a grid of runs, in parallel on Dask
     ngvpf study NAME [--quick] [--jobs N]         a study of the paper, with its figures
+    ngvpf converge CONFIG [--in mesh,step]        mesh and step sequences: limit, error bar
     ngvpf plot DIR                                the figures of a run, sweep or study
     ngvpf view DIR [--snapshot NAME ...]          interactive pages of a run's fields, offline
     ngvpf point LOADING [--material klp] ...      a homogeneous material-point history (CSV)
@@ -333,6 +334,29 @@ def _one_study(study, args, out, axes, options) -> int:
     return 0
 
 
+def cmd_converge(args) -> int:
+    from .converge import converge
+    cfg = load_config(args.config, _overrides(args), args.quick)
+    out = args.out or _default_out(args.config, "converge_")
+    window = None
+    if args.window is not None:
+        a0, sep, a1 = args.window.partition(":")
+        try:
+            window = (float(a0), float(a1))
+        except ValueError:
+            raise ParameterError(f"--window {args.window!r}: expected A0:A1, two crack "
+                                 f"lengths in l_f") from None
+        if not sep:
+            raise ParameterError(f"--window {args.window!r}: expected A0:A1")
+    s = converge(cfg, out, sequences=cfgio.split_list(args.sequences), levels=args.levels,
+                 ratio=args.ratio, window=window, **_run_kw(args))
+    LOG.info(f"converge -> {Path(out) / 'converge.json'}")
+    bad = [r["run"] for r in s["runs"] if r["status"] != "ok"]
+    if bad:
+        LOG.error(f"runs not finished ok: {', '.join(sorted(set(bad)))}")
+    return 1 if bad else 0
+
+
 def cmd_plot(args) -> int:
     from .results import read_json
     from .studies import STUDIES, replot_study
@@ -498,6 +522,29 @@ def build_parser() -> argparse.ArgumentParser:
                        help="reduced resolution for a fast check (not the converged settings)")
         _run_options(s, parallel=True)
         s.set_defaults(func=cmd_study)
+
+    q = _parser(sub, "converge", "mesh and step sequences of a run: the extrapolated value, "
+                                 "its error bar and the observed orders",
+                "Run CONFIG (the base) and its refinements by --ratio in the band's cells and "
+                "in the step's bound, --levels runs per sequence, and judge each sequence: the "
+                "Richardson limit of its finest three runs, the observed order and the error "
+                "bar (grid convergence index), or why it is not in its asymptotic range (then "
+                "no limit).  The value is the mean crack speed over --window (cutting; default "
+                "the base run's steady phase) or the peak stress (pre-notched).  Writes "
+                "OUT/converge.csv and OUT/converge.json (docs/numerics.md).")
+    q.add_argument("config", help="a TOML or JSON file, a run directory or a preset name")
+    q.add_argument("--quick", action="store_true", help="with a preset name: its reduced form")
+    q.add_argument("--out", type=Path, default=None,
+                   help="directory of the runs (default: results/converge_<name of CONFIG>)")
+    q.add_argument("--in", dest="sequences", default="mesh,step",
+                   help="the sequences, comma-separated: mesh, step")
+    q.add_argument("--levels", type=int, default=3, help="runs per sequence, the base included")
+    q.add_argument("--ratio", type=float, default=2.0, help="refinement ratio between runs")
+    q.add_argument("--window", default=None, metavar="A0:A1",
+                   help="cutting: the crack lengths (l_f) of the mean speed (default: the base "
+                        "run's steady phase)")
+    _run_options(q, parallel=True)
+    q.set_defaults(func=cmd_converge)
 
     q = _parser(sub, "plot", "draw the figures of a run, sweep or study from its directory")
     q.add_argument("dir", help="a run, sweep or study directory")
