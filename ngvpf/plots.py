@@ -406,3 +406,30 @@ def klp_speed_prestretch(rows, path=None) -> Figure:
     ax.legend(fontsize=8), bx.legend(fontsize=7)
     ax.set_title("(a) crack speed"), bx.set_title("(b) tearing energy")
     return _done(fig, path)
+
+
+def klp_prenotched_curves(curves: dict, rows, path=None) -> Figure:
+    """The pre-notched KLP study: nominal stress in kPa against the stretch per rate, VHB 4910
+    (solid) beside the neo-Hookean material of its linearisation (dashed); onset (star) and
+    peak (circle).  ``curves``: ``(material, lambdadot) -> (stretch, stress in kPa)``."""
+    fig, ax = _subplots(figsize=(6.5, 4.5))
+    rates = sorted({rate for _, rate in curves})
+    colours = {rate: f"C{i % 10}" for i, rate in enumerate(rates)}
+    style = {"klp": ("-", "VHB 4910 (KLP)"), "neohooke": ("--", "neo-Hookean")}
+    marks = {(r["material"], r["lambdadot"]): r for r in rows}
+    for (material, rate), (lam, P) in sorted(curves.items()):
+        ls, label = style.get(material, (":", material))
+        ax.plot(lam, P, ls, color=colours[rate],
+                label=f"{label}, $\\dot\\lambda$ = {rate:g}/$\\tau_d$")
+        r = marks.get((material, rate))
+        if r is None:
+            continue
+        if r.get("onset_stretch") is not None and r.get("onset_stress_kPa") is not None:
+            ax.plot(r["onset_stretch"], r["onset_stress_kPa"], "*", color=colours[rate], ms=9)
+        if r.get("peak_stretch") is not None and r.get("peak_stress_kPa") is not None:
+            ax.plot(r["peak_stretch"], r["peak_stress_kPa"], "o", color=colours[rate],
+                    mfc="none")
+    ax.set_xlabel("stretch $\\lambda$"), ax.set_ylabel("nominal stress $\\bar P$ [kPa]")
+    ax.set_title("pre-notched (* onset, o peak)")
+    ax.legend(fontsize=7)
+    return _done(fig, path)

@@ -39,6 +39,9 @@ SMALLEST = {
     "prenotched_tau100": ["--rates", "0.1", "--set", "loading.lambda_max=1.1"],
     "klp_homogeneous": ["--levels", "3"],
     "cutting_klp": ["--set", "loading.a_stop=5.5"],
+    "cutting_klp_convergence": ["--only", "quick_klp_lam2.5_struct", "--set",
+                                "loading.a_stop=5.5"],
+    "prenotched_klp": ["--set", "loading.lambda_max=1.1"],
 }
 #: the report files of each study
 REPORTS = {
@@ -53,6 +56,8 @@ REPORTS = {
     "prenotched_tau100": ["stress_stretch_tau100.png", "prenotched.csv"],
     "klp_homogeneous": ["klp_homogeneous.png", "convergence.csv"],
     "cutting_klp": ["klp_speed_prestretch.png", "speed_klp.csv"],
+    "cutting_klp_convergence": ["convergence_klp.csv"],
+    "prenotched_klp": ["klp_stress_stretch.png", "prenotched_klp.csv"],
 }
 
 
@@ -89,7 +94,8 @@ def test_study_all_runs_every_study_in_order(monkeypatch, tmp_path):
     assert cli.main(["study", "all", "--quick", "--jobs", "2", "--out", str(tmp_path)]) == 0
     assert calls == [(n, tmp_path / n, True, 2) for n in PAPER_STUDIES]
     # every study of the paper, and those beyond it by name only
-    assert set(STUDIES) - set(PAPER_STUDIES) == {"klp_homogeneous", "cutting_klp"}
+    assert set(STUDIES) - set(PAPER_STUDIES) == {"klp_homogeneous", "cutting_klp",
+                                                 "cutting_klp_convergence", "prenotched_klp"}
 
 
 def test_bar_relaxation_quick(tmp_path):
@@ -246,3 +252,25 @@ def test_cell_fit_of_the_study_is_the_plane_of_the_stored_table():
     squares = [r for r in rows if r["case"].endswith("None")][1:]    # near-squares only
     out = cell_fit(squares)
     assert out["limit"] is None and "aspect" in out["why"] and len(out["cases"]) == 3
+
+
+def test_klp_convergence_sequences_and_speed_ratio():
+    """The KLP convergence study's report: a sequence ``7 + 2 h`` (steps 0.2, 0.1, 0.05)
+    extrapolates to 7 at order 1; one without a window speed gives no limit and says why; the
+    speed ratio pairs the materials' runs of equal value, coarse to fine."""
+    from ngvpf.studies.cutting_klp_convergence import members, sequence, speed_ratio
+    rows = [{"material": m, "sequence": "step", "value": h, "window_speed": f * (7 + 2 * h)}
+            for m, f in (("klp", 1.0), ("neohooke", 1.25)) for h in (0.05, 0.2, 0.1)]
+    rows += [{"material": "klp", "sequence": "mesh", "value": h, "window_speed": v}
+             for h, v in ((0.27, 7.0), (0.2, math.nan), (0.14, 7.2))]
+    out = sequence(rows, "klp", "step")
+    assert out["sizes"] == [0.2, 0.1, 0.05]
+    assert out["limit"] == pytest.approx(7.0) and out["order"] == pytest.approx(1.0)
+    assert sequence(rows, "klp", "mesh")["limit"] is None
+    assert "window speed" in sequence(rows, "klp", "mesh")["why"]
+    assert speed_ratio(rows, "step") == [[h, pytest.approx(0.8)] for h in (0.2, 0.1, 0.05)]
+    assert speed_ratio(rows, "mesh") == []
+    # the default run is in both sequences of each material, under the name of its case in
+    # the study cutting_klp
+    names = [m[0] for m in members() if m[0] == "klp_lam2.5"]
+    assert len(names) == 2 and len({m[0] for m in members()}) == 10

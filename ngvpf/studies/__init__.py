@@ -20,10 +20,13 @@ from .cutting_convergence import STUDY as CUTTING_CONVERGENCE
 from .cutting_fields import STUDY as CUTTING_FIELDS
 from .cutting_klp import STUDY as CUTTING_KLP
 from .cutting_klp import cutting_klp
+from .cutting_klp_convergence import STUDY as CUTTING_KLP_CONVERGENCE
 from .cutting_prestretch import STUDY as CUTTING_PRESTRETCH
 from .cutting_tau_beta import STUDY as CUTTING_TAU_BETA
 from .klp_homogeneous import STUDY as KLP_HOMOGENEOUS
 from .prenotched import TAU01, TAU100, prenotched_tau01, prenotched_tau100
+from .prenotched_klp import STUDY as PRENOTCHED_KLP
+from .prenotched_klp import prenotched_klp
 
 if TYPE_CHECKING:
     from ..params import BarRun, CuttingRun, PrenotchedRun
@@ -48,7 +51,11 @@ PRESETS = {
                           "prenotched_tau100"),
     "cutting_klp": (cutting_klp, "cutting of VHB 4910 (Kumar-Lopez-Pamies, [klp]) in physical "
                                  "units: lambda_pre 2.5, G_c 219.3 J/m^2, l_f 1 mm, tau_d = "
-                                 "tau_v/0.1 (not of the paper)", "cutting_klp"),
+                                 "tau_v/0.1 (not of the paper)",
+                    "cutting_klp, cutting_klp_convergence"),
+    "prenotched_klp": (prenotched_klp, "pre-notched VHB 4910 (Kumar-Lopez-Pamies, [klp]) "
+                                       "stretched at lambdadot 0.01/tau_d, with the constants "
+                                       "of cutting_klp (not of the paper)", "prenotched_klp"),
 }
 
 #: the studies of the paper by name, in the order ``ngvpf study all`` runs them
@@ -58,9 +65,11 @@ STUDIES = {s.name: s for s in (RELAXATION, RUPTURE, CUTTING, CUTTING_TAU_BETA,
 #: what ``ngvpf study all`` runs: the studies of the paper, in order
 PAPER_STUDIES = tuple(STUDIES)
 #: not of the paper: material-point histories of the Kumar-Lopez-Pamies material (no runs),
-#: and its cutting runs beside the neo-Hookean material of its linearisation
-STUDIES[KLP_HOMOGENEOUS.name] = KLP_HOMOGENEOUS
-STUDIES[CUTTING_KLP.name] = CUTTING_KLP
+#: its cutting runs beside the neo-Hookean material of its linearisation, their convergence,
+#: and its pre-notched runs
+for _s in (KLP_HOMOGENEOUS, CUTTING_KLP, CUTTING_KLP_CONVERGENCE, PRENOTCHED_KLP):
+    STUDIES[_s.name] = _s
+del _s
 
 
 def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | PrenotchedRun:
@@ -75,4 +84,5 @@ def preset(name: str, quick: bool = False, **params) -> BarRun | CuttingRun | Pr
 
 __all__ = ["Axis", "PAPER_STUDIES", "PRESETS", "STUDIES", "Study", "bar_relaxation",
            "bar_rupture", "case_name", "cutting", "cutting_klp", "cutting_paper",
-           "prenotched_tau01", "prenotched_tau100", "preset", "replot_study", "run_study"]
+           "prenotched_klp", "prenotched_tau01", "prenotched_tau100", "preset", "replot_study",
+           "run_study"]

@@ -63,6 +63,7 @@ class CuttingKLPStudy(Study):
              "neo-Hookean material of the same linearisation")
     figures = "klp_speed_prestretch.png (not of the paper)"
     axes = (Axis("lambdas", "pre-stretches", (2.5, 3.0, 3.5), (2.5,)),)
+    shared_cases = True
 
     def add_options(self, parser) -> None:
         parser.add_argument("--G-c", dest="G_c", type=positive, default=G_C,
