@@ -161,6 +161,11 @@ def test_bar_of_the_klp_material_is_the_material_point():
     assert np.max(np.abs(P - P_point)) < 1e-9 * P_point.max()
     # the viscous branch did work: the held stress relaxes (measured to 0.71 of the peak)
     assert P[-1] < 0.75 * P_point.max()
+    # the energy that drives the damage (the bar's yield function 4/(3 chi) psi - 1) is the
+    # KLP material's, psi_eq + psi_neq of the point
+    psi = np.array([0.0] + [r["psi_max"] for r in h])
+    psi_point = point.psi_eq + point.psi_neq
+    assert np.max(np.abs(psi - psi_point)) < 1e-9 * psi_point.max()
 
 
 def test_gaussian_special_case_gives_the_models_bar_rupture():
@@ -248,3 +253,31 @@ def test_quick_vhb_cutting_regression():
     got = {**s, "stress_end": runs["klp"].history[-1]["stress"]}
     for k, v in gold.items():
         assert got[k] == pytest.approx(v, rel=1e-4), k
+
+
+@pytest.mark.slow
+def test_quick_vhb_prenotched_regression():
+    """The pre-notched study's VHB 4910 run on the reduced specimen (lambdadot = 0.1/tau_d,
+    tau = 0.1, chi = 15) stretched to 1.3, beside the neo-Hookean material of its
+    linearisation: the same steps (the stretch bounds them), the VHB membrane the softer one
+    at 1.3 (measured: 0.8575 against 0.8738, 1.9 % below, as its pure-shear energy is below
+    the neo-Hookean one), and the energy balance closed."""
+    from ngvpf.studies.prenotched_klp import prenotched_klp
+    runs = {}
+    for name, klp_on in (("klp", True), ("neohooke", False)):
+        cfg = prenotched_klp(0.1, klp=klp_on, quick=True)
+        runs[name] = run(cfg.replace(loading=cfg.loading.replace(lambda_max=1.3)), None)
+    s, n = runs["klp"].summary, runs["neohooke"].summary
+    assert s["status"] == n["status"] == "ok"
+    assert s["steps"] == n["steps"]
+    P, Pn = runs["klp"].history[-1]["stress"], runs["neohooke"].history[-1]["stress"]
+    assert runs["klp"].history[-1]["stretch"] == pytest.approx(1.3)
+    assert 0.97 < P / Pn < 0.995
+    # energy balance with the KLP dissipation (measured 2.3e-4)
+    assert s["energy_balance_error"] < 1e-3
+    # the viscous data are iterated (measured 1.91 solves per step)
+    assert np.mean([r["lagged"] for r in runs["klp"].history]) > 1.5
+    # regression at 1e-4: the data settle to lagged_tol = 1e-3, which moves a run by up to
+    # 2e-6 (docs/materials.md); a machine whose round-off changes a count of solves moves it
+    # as much
+    assert P == pytest.approx(0.857549137237136, rel=1e-4)

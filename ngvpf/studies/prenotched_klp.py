@@ -23,8 +23,8 @@ from ._common import Axis, Study, positive
 from .cutting_klp import G_C, L_F, physical_of
 from .prenotched import prenotched
 
-KEYS = ("onset_stretch", "peak_stretch", "energy_balance_error", "steps", "wall_time_s",
-        "status")
+KEYS = ("onset_stretch", "onset_stress", "peak_stretch", "peak_stress", "energy_balance_error",
+        "steps", "wall_time_s", "status")
 
 
 def prenotched_klp(lambdadot: float = 0.01, klp: bool = True, quick: bool = False,
