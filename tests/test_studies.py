@@ -274,3 +274,28 @@ def test_klp_convergence_sequences_and_speed_ratio():
     # the study cutting_klp
     names = [m[0] for m in members() if m[0] == "klp_lam2.5"]
     assert len(names) == 2 and len({m[0] for m in members()}) == 10
+
+
+def test_convergence_reports_skip_cases_an_interruption_never_started(tmp_path):
+    """A study stopped before some of its cases started reports the rest: the KLP
+    convergence study with only its default run (a crack at speed 2 through the window) and
+    the paper's with none."""
+    from ngvpf.studies.cutting_klp_convergence import STUDY, members
+    run_dir = tmp_path / "quick_klp_lam2.5_struct"
+    run_dir.mkdir()
+    results.write_columns(run_dir / "history.csv", phase=["propagation"] * 20,
+                          t=[0.5 * i for i in range(20)], a=[5.0 + i for i in range(20)])
+    cases = {m[0]: m[4] for m in members(quick=True)}
+    summaries = {n: {"status": "interrupted", "reason": "not started",
+                     "run_dir": str(tmp_path / n)} for n in cases}
+    summaries[run_dir.name] = {"status": "ok", "run_dir": str(run_dir), "steps": 20}
+    s = STUDY.report(tmp_path, tmp_path, cases, summaries, True)
+    assert [(r["sequence"], r["window_speed"]) for r in s["runs"]] == [("step", 2.0),
+                                                                        ("mesh", 2.0)]
+    assert all(q["limit"] is None for q in s["sequences"])
+    paper = STUDIES["cutting_convergence"]
+    names = paper.cases(True, {})
+    s = paper.report(tmp_path, tmp_path, names, {n: {"status": "interrupted",
+                                                     "run_dir": str(tmp_path / n)}
+                                                 for n in names}, True)
+    assert s["runs"] == []

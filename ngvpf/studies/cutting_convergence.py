@@ -171,6 +171,8 @@ class CuttingConvergenceStudy(Study):
                     continue
                 s = {**results.read_json(f / "summary.json"), "run_dir": str(f)}
             d = Path(s["run_dir"])
+            if not (d / "history.csv").exists():      # not started (an interrupted study)
+                continue
             h = [r for r in results.read_csv(d / "history.csv") if r["phase"] == "propagation"]
             g = cfg.geometry
             cx, cy = band_cell_sizes(g) if g.band_mesh == "structured" else (None, None)

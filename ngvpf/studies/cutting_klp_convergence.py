@@ -138,8 +138,10 @@ class CuttingKLPConvergenceStudy(Study):
                 if not (f / "summary.json").exists():
                     continue
                 s = {**results.read_json(f / "summary.json"), "run_dir": str(f)}
-            h = [r for r in results.read_csv(Path(s["run_dir"]) / "history.csv")
-                 if r["phase"] == "propagation"]
+            f = Path(s["run_dir"]) / "history.csv"
+            if not f.exists():      # not started (an interrupted study)
+                continue
+            h = [r for r in results.read_csv(f) if r["phase"] == "propagation"]
             cx, cy = band_cell_sizes(cfg.geometry)
             ph = cfg.physical
             v = measure.speed_over([r["t"] for r in h], [r["a"] for r in h], a0, a1)
