@@ -148,12 +148,13 @@ def _cell(cfg) -> float:
 
 def value_of(cfg, summary: dict, run_dir: Path, window) -> float:
     """The measured value of one run: the mean speed over ``window`` (cutting) or the peak
-    nominal stress (pre-notched); ``nan`` where the run has none."""
+    nominal stress (pre-notched; only once the stress has fallen past it); ``nan`` where the
+    run has none."""
     if summary.get("status") != "ok":
         return math.nan
     if isinstance(cfg, PrenotchedRun):
         v = summary.get("peak_stress")
-        return math.nan if v is None else float(v)
+        return math.nan if v is None or not summary.get("past_peak") else float(v)
     h = [r for r in results.read_csv(Path(run_dir) / "history.csv")
          if r["phase"] == "propagation"]
     return measure.speed_over([r["t"] for r in h], [r["a"] for r in h], *window)
@@ -168,6 +169,9 @@ def converge(base, out: Path, *, sequences: Sequence[str] = SEQUENCES, levels: i
     ``converge.json`` and returns the latter's content."""
     out = Path(out)
     runs = members(base, sequences, levels, ratio)
+    if window is not None and not isinstance(base, CuttingRun):
+        raise ParameterError("converge: a window of crack lengths applies to cutting runs; a "
+                             "pre-notched run is measured by its peak stress")
     if window is not None and not (len(window) == 2 and 0 <= window[0] < window[1]):
         raise ParameterError(f"converge: window {window} must be two crack lengths a0 < a1")
     if window is not None and isinstance(base, CuttingRun) and window[1] > base.loading.a_stop:

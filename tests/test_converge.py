@@ -8,7 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from ngvpf.converge import ORDER_RANGE, SAFETY_FACTOR, assess, members, refined
+from ngvpf.converge import (
+    ORDER_RANGE,
+    SAFETY_FACTOR,
+    assess,
+    converge,
+    members,
+    refined,
+    value_of,
+)
 from ngvpf.params import ParameterError
 from ngvpf.studies import preset
 
@@ -78,6 +86,16 @@ def test_converge_refuses_what_it_cannot_do():
             members(base, **kw)
     with pytest.raises(ParameterError, match="bar run"):
         members(preset("bar_rupture"))
+    with pytest.raises(ParameterError, match="cutting runs"):
+        converge(preset("prenotched_tau01", quick=True), "unused", window=(1.0, 2.0))
+
+
+def test_a_pre_notched_run_is_measured_by_its_peak_once_past_it():
+    cfg = preset("prenotched_tau01", quick=True)
+    ok = {"status": "ok", "peak_stress": 1.4, "past_peak": True}
+    assert value_of(cfg, ok, Path("unused"), None) == 1.4
+    assert math.isnan(value_of(cfg, {**ok, "past_peak": False}, Path("unused"), None))
+    assert math.isnan(value_of(cfg, {**ok, "status": "failed"}, Path("unused"), None))
 
 
 def test_converge_command_on_the_reduced_specimen(tmp_path):
