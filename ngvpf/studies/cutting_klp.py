@@ -27,9 +27,9 @@ from .cutting import cutting
 #: base case)
 G_C, L_F, TAU = 219.3, 1e-3, 0.1
 
-KEYS = ("steady_speed", "tearing_energy", "tearing_energy_analytic", "tearing_energy_error",
-        "energy_balance_error", "a_final", "t_final", "steps", "wall_time_s", "arrested",
-        "status")
+KEYS = ("steady_speed", "tearing_energy", "tearing_energy_viscous", "tearing_energy_fracture",
+        "tearing_energy_analytic", "tearing_energy_error", "energy_balance_error", "a_final",
+        "t_final", "steps", "wall_time_s", "arrested", "status")
 
 
 def physical_of(mat: KLPSection, G_c: float = G_C, l_f: float = L_F,
