@@ -351,6 +351,9 @@ def cmd_converge(args) -> int:
     s = converge(cfg, out, sequences=cfgio.split_list(args.sequences), levels=args.levels,
                  ratio=args.ratio, window=window, **_run_kw(args))
     LOG.info(f"converge -> {Path(out) / 'converge.json'}")
+    if any(r["status"] == "interrupted" for r in s["runs"]):
+        LOG.warning(f"interrupted; the same command again resumes the runs in {out}")
+        return EXIT_INTERRUPTED
     bad = [r["run"] for r in s["runs"] if r["status"] != "ok"]
     if bad:
         LOG.error(f"runs not finished ok: {', '.join(sorted(set(bad)))}")

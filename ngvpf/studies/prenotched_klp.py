@@ -24,7 +24,7 @@ from .cutting_klp import G_C, L_F, physical_of
 from .prenotched import prenotched
 
 KEYS = ("onset_stretch", "onset_stress", "peak_stretch", "peak_stress", "energy_balance_error",
-        "steps", "wall_time_s", "status")
+        "steps", "wall_time_s", "past_peak", "status")
 
 
 def prenotched_klp(lambdadot: float = 0.01, klp: bool = True, quick: bool = False,
