@@ -31,9 +31,10 @@ LAMBDA_PRE = 2.5
 #: the damage change per step of the step sequence (0.1 is the default)
 DD_TARGETS = (0.2, 0.1, 0.05)
 #: the cells of the mesh sequence, (band_h along, band_h_across) coarse to fine: 9, 13 and 19
-#: columns across the band width 2 (0.222, 0.154, 0.105) and 0.353, 0.25, 0.176 along, i.e.
-#: the default cell scaled by 1.43 and 1/1.44
-CELLS = ((0.3536, 0.2222), (0.25, 0.154), (0.1768, 0.1053))
+#: columns across the band width 2 (0.222, 0.154, 0.105; a band_h_across is rounded up to a
+#: whole count of columns) and 0.353, 0.25, 0.176 along, i.e. the default cell scaled by 1.43
+#: and 1/1.44
+CELLS = ((0.3536, 0.225), (0.25, 0.154), (0.1768, 0.1053))
 DEFAULT_CELL = CELLS[1]
 #: the window of the mean speed, and where the runs other than the default stop
 WINDOW = (40.0, 60.0)
