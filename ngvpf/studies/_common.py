@@ -161,6 +161,18 @@ def replot_study(study: Study, out: Path) -> dict:
     return study.report(Path(out), Path(info["cases_dir"]), cases, summaries, quick, **ax)
 
 
+def add_only_option(parser) -> None:
+    """``--only NAME,...``: run some cases of a study (the others are read if present)."""
+    parser.add_argument("--only", type=str, default=None,
+                        help="comma-separated case names to run (the others are read if present)")
+
+
+def only_cases(cases: dict, options: Mapping[str, Any]) -> dict:
+    """The ``cases`` that ``--only`` names (all without it)."""
+    pick = set(options["only"].split(",")) if options.get("only") else set(cases)
+    return {k: v for k, v in cases.items() if k in pick}
+
+
 def summaries_rows(cases: dict, summaries: dict, keys, extra: Callable | None = None) -> list:
     """One row per case with a summary: ``case``, the ``keys`` of its summary and ``extra(cfg,
     summary)``."""

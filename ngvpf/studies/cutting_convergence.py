@@ -33,7 +33,7 @@ from pathlib import Path
 from .. import measure, results
 from ..geometry import band_cell_sizes
 from ..progress import LOG
-from ._common import Study
+from ._common import Study, add_only_option, only_cases
 from .cutting import case_name, cutting
 
 PAPER_SPEED = 5.32
@@ -152,13 +152,10 @@ class CuttingConvergenceStudy(Study):
     shared_cases = True
 
     def add_options(self, p) -> None:
-        p.add_argument("--only", type=str, default=None,
-                       help="comma-separated case names to run (the others are read if present)")
+        add_only_option(p)
 
     def cases(self, quick, options) -> dict:
-        allc = configs(quick)
-        pick = set(options["only"].split(",")) if options.get("only") else set(allc)
-        return {k: v[2] for k, v in allc.items() if k in pick}
+        return only_cases({k: v[2] for k, v in configs(quick).items()}, options)
 
     def report(self, out, store, cases, summaries, quick) -> dict:
         rows = []

@@ -53,6 +53,22 @@ def cutting_klp(lambda_pre: float = 2.5, klp: bool = True, quick: bool = False,
     return cfg.replace(physical=ph, klp=mat if klp else None)
 
 
+def add_damage_options(parser) -> None:
+    """``--G-c``, ``--l-f``, ``--tau-d``: the damage constants of :func:`physical_of`."""
+    parser.add_argument("--G-c", dest="G_c", type=positive, default=G_C,
+                        help=f"toughness in J/m^2 (default {G_C:g})")
+    parser.add_argument("--l-f", dest="l_f", type=positive, default=L_F,
+                        help=f"damage band width in m (default {L_F:g})")
+    parser.add_argument("--tau-d", dest="tau_d", type=positive, default=None,
+                        help=f"damage time in s (default tau_v/{TAU:g})")
+
+
+def damage_constants(options) -> dict:
+    """The keyword arguments of :func:`physical_of` that the options of
+    :func:`add_damage_options` give."""
+    return {k: options[k] for k in ("G_c", "l_f", "tau_d") if options.get(k) is not None}
+
+
 def case_name(material: str, lam: float, quick: bool) -> str:
     return f"{'quick_' if quick else ''}{material}_lam{lam:g}"
 
@@ -66,15 +82,10 @@ class CuttingKLPStudy(Study):
     shared_cases = True
 
     def add_options(self, parser) -> None:
-        parser.add_argument("--G-c", dest="G_c", type=positive, default=G_C,
-                            help=f"toughness in J/m^2 (default {G_C:g})")
-        parser.add_argument("--l-f", dest="l_f", type=positive, default=L_F,
-                            help=f"damage band width in m (default {L_F:g})")
-        parser.add_argument("--tau-d", dest="tau_d", type=positive, default=None,
-                            help=f"damage time in s (default tau_v/{TAU:g})")
+        add_damage_options(parser)
 
     def cases(self, quick, options, lambdas) -> dict:
-        kw = {k: options[k] for k in ("G_c", "l_f", "tau_d") if options.get(k) is not None}
+        kw = damage_constants(options)
         return {case_name(name, lam, quick): cutting_klp(lam, klp=klp, quick=quick, **kw)
                 for lam in lambdas for name, klp in (("klp", True), ("neohooke", False))}
 

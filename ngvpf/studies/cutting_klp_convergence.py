@@ -24,7 +24,7 @@ from pathlib import Path
 from .. import measure, results
 from ..geometry import band_cell_sizes
 from ..progress import LOG
-from ._common import Study
+from ._common import Study, add_only_option, only_cases
 from .cutting_klp import case_name, cutting_klp
 
 LAMBDA_PRE = 2.5
@@ -121,13 +121,10 @@ class CuttingKLPConvergenceStudy(Study):
     shared_cases = True
 
     def add_options(self, p) -> None:
-        p.add_argument("--only", type=str, default=None,
-                       help="comma-separated case names to run (the others are read if present)")
+        add_only_option(p)
 
     def cases(self, quick, options) -> dict:
-        allc = {m[0]: m[4] for m in members(quick)}
-        pick = set(options["only"].split(",")) if options.get("only") else set(allc)
-        return {k: v for k, v in allc.items() if k in pick}
+        return only_cases({m[0]: m[4] for m in members(quick)}, options)
 
     def report(self, out, store, cases, summaries, quick) -> dict:
         a0, a1 = window(quick)

@@ -20,7 +20,7 @@ from .. import plots, results
 from ..materials.klp import KLPSection
 from ..params import PrenotchedRun
 from ._common import Axis, Study, positive
-from .cutting_klp import G_C, L_F, physical_of
+from .cutting_klp import G_C, L_F, add_damage_options, damage_constants, physical_of
 from .prenotched import prenotched
 
 KEYS = ("onset_stretch", "onset_stress", "peak_stretch", "peak_stress", "energy_balance_error",
@@ -54,15 +54,10 @@ class PrenotchedKLPStudy(Study):
                  positive),)
 
     def add_options(self, parser) -> None:
-        parser.add_argument("--G-c", dest="G_c", type=positive, default=G_C,
-                            help=f"toughness in J/m^2 (default {G_C:g})")
-        parser.add_argument("--l-f", dest="l_f", type=positive, default=L_F,
-                            help=f"damage band width in m (default {L_F:g})")
-        parser.add_argument("--tau-d", dest="tau_d", type=positive, default=None,
-                            help="damage time in s (default tau_v/0.1)")
+        add_damage_options(parser)
 
     def cases(self, quick, options, rates) -> dict:
-        kw = {k: options[k] for k in ("G_c", "l_f", "tau_d") if options.get(k) is not None}
+        kw = damage_constants(options)
         return {case_name(name, r, quick): prenotched_klp(r, klp=klp, quick=quick, **kw)
                 for r in rates for name, klp in (("klp", True), ("neohooke", False))}
 
