@@ -173,6 +173,23 @@ def only_cases(cases: dict, options: Mapping[str, Any]) -> dict:
     return {k: v for k, v in cases.items() if k in pick}
 
 
+def propagation_of(name: str, summaries: Mapping, store: Path) -> tuple[dict, list] | None:
+    """``(summary, propagation rows of its history)`` of the cutting case ``name``: its
+    summary from this study's ``summaries``, or, for a case not run now (``--only``), from the
+    case ``store``; ``None`` where there is no such run or it never started (an interrupted
+    study)."""
+    s = summaries.get(name)
+    if s is None:
+        f = Path(store) / name
+        if not (f / "summary.json").exists():
+            return None
+        s = {**results.read_json(f / "summary.json"), "run_dir": str(f)}
+    hist = Path(s["run_dir"]) / "history.csv"
+    if not hist.exists():
+        return None
+    return s, [r for r in results.read_csv(hist) if r["phase"] == "propagation"]
+
+
 def summaries_rows(cases: dict, summaries: dict, keys, extra: Callable | None = None) -> list:
     """One row per case with a summary: ``case``, the ``keys`` of its summary and ``extra(cfg,
     summary)``."""

@@ -33,7 +33,7 @@ from pathlib import Path
 from .. import measure, results
 from ..geometry import band_cell_sizes
 from ..progress import LOG
-from ._common import Study, add_only_option, only_cases
+from ._common import Study, add_only_option, only_cases, propagation_of
 from .cutting import case_name, cutting
 
 PAPER_SPEED = 5.32
@@ -161,16 +161,10 @@ class CuttingConvergenceStudy(Study):
         rows = []
         a0, a1 = window(quick)
         for name, (seq, val, cfg) in configs(quick).items():
-            s = summaries.get(name)
-            f = Path(store) / name
-            if s is None:            # not run now (--only): read it if it is there
-                if not (f / "summary.json").exists():
-                    continue
-                s = {**results.read_json(f / "summary.json"), "run_dir": str(f)}
-            d = Path(s["run_dir"])
-            if not (d / "history.csv").exists():      # not started (an interrupted study)
+            found = propagation_of(name, summaries, store)
+            if found is None:
                 continue
-            h = [r for r in results.read_csv(d / "history.csv") if r["phase"] == "propagation"]
+            s, h = found
             g = cfg.geometry
             cx, cy = band_cell_sizes(g) if g.band_mesh == "structured" else (None, None)
             t, a = [r["t"] for r in h], [r["a"] for r in h]

@@ -24,7 +24,7 @@ from pathlib import Path
 from .. import measure, results
 from ..geometry import band_cell_sizes
 from ..progress import LOG
-from ._common import Study, add_only_option, only_cases
+from ._common import Study, add_only_option, only_cases, propagation_of
 from .cutting_klp import case_name, cutting_klp
 
 LAMBDA_PRE = 2.5
@@ -130,16 +130,10 @@ class CuttingKLPConvergenceStudy(Study):
         a0, a1 = window(quick)
         rows = []
         for name, material, seq, val, cfg in members(quick):
-            s = summaries.get(name)
-            f = Path(store) / name
-            if s is None:            # not run now (--only): read it if it is there
-                if not (f / "summary.json").exists():
-                    continue
-                s = {**results.read_json(f / "summary.json"), "run_dir": str(f)}
-            f = Path(s["run_dir"]) / "history.csv"
-            if not f.exists():      # not started (an interrupted study)
+            found = propagation_of(name, summaries, store)
+            if found is None:
                 continue
-            h = [r for r in results.read_csv(f) if r["phase"] == "propagation"]
+            s, h = found
             cx, cy = band_cell_sizes(cfg.geometry)
             ph = cfg.physical
             v = measure.speed_over([r["t"] for r in h], [r["a"] for r in h], a0, a1)
