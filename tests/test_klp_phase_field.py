@@ -224,15 +224,22 @@ def test_klp_section_derives_the_physical_scales_and_refuses_bad_input(tmp_path)
         KLPMaterial(mu1="1 kPa", unit="1")
 
 
+def _beside_neohooke(preset, **loading) -> dict:
+    """``{"klp": run, "neohooke": run}`` of ``preset(klp_on)`` with the VHB 4910 material and
+    without it, the ``loading`` fields changed."""
+    runs = {}
+    for name, klp_on in (("klp", True), ("neohooke", False)):
+        cfg = preset(klp_on)
+        runs[name] = run(cfg.replace(loading=cfg.loading.replace(**loading)), None)
+    return runs
+
+
 @pytest.mark.slow
 def test_quick_vhb_cutting_regression():
     """The study's VHB 4910 cutting run on the reduced specimen (lambda_pre = 2.5, tau = 0.1,
     chi = 15) to a = 6, beside the neo-Hookean material of its linearisation."""
     from ngvpf.studies.cutting_klp import cutting_klp
-    runs = {}
-    for name, klp_on in (("klp", True), ("neohooke", False)):
-        cfg = cutting_klp(2.5, klp=klp_on, quick=True)
-        runs[name] = run(cfg.replace(loading=cfg.loading.replace(a_stop=6.0)), None)
+    runs = _beside_neohooke(lambda klp_on: cutting_klp(2.5, klp=klp_on, quick=True), a_stop=6.0)
     s, n = runs["klp"].summary, runs["neohooke"].summary
     assert s["status"] == n["status"] == "ok"
     rows = [r for r in runs["klp"].history if r["phase"] == "propagation"]
@@ -263,10 +270,8 @@ def test_quick_vhb_prenotched_regression():
     at 1.3 (measured: 0.8575 against 0.8738, 1.9 % below, as its pure-shear energy is below
     the neo-Hookean one), and the energy balance closed."""
     from ngvpf.studies.prenotched_klp import prenotched_klp
-    runs = {}
-    for name, klp_on in (("klp", True), ("neohooke", False)):
-        cfg = prenotched_klp(0.1, klp=klp_on, quick=True)
-        runs[name] = run(cfg.replace(loading=cfg.loading.replace(lambda_max=1.3)), None)
+    runs = _beside_neohooke(lambda klp_on: prenotched_klp(0.1, klp=klp_on, quick=True),
+                            lambda_max=1.3)
     s, n = runs["klp"].summary, runs["neohooke"].summary
     assert s["status"] == n["status"] == "ok"
     assert s["steps"] == n["steps"]
