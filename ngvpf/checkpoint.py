@@ -1,7 +1,7 @@
 """Checkpoints as data: the state of a run in one versioned ``.npz`` file that loading cannot
 execute.
 
-Format (``FORMAT`` 1): a zip of numpy arrays (``numpy.savez_compressed``), read with
+Format (``FORMAT`` 2): a zip of numpy arrays (``numpy.savez_compressed``), read with
 ``allow_pickle=False``:
 
 * ``__meta__``: UTF-8 JSON, ``{"format", "ngvpf", "ngsolve", "state"}``; ``state`` is the
@@ -30,8 +30,9 @@ import numpy as np
 
 from . import results
 
-#: version of the file layout
-FORMAT = 1
+#: version of the file layout and of the state it holds (a run's state gains a key, e.g. a
+#: ledger entry, in a new format: a checkpoint of the old one is refused, not half read)
+FORMAT = 2
 
 
 class CheckpointError(ValueError):

@@ -13,7 +13,11 @@ Per accepted step (time-discrete, first order like the scheme itself):
   state of lower energy at (nearly) fixed damage and viscous strain; the quasi-static model has
   no term for the energy it releases (it would go to inertia and be damped), so the step's
   balance residual, if positive, is booked here instead of counting as an error;
-* balance residual ``W - (E - E_0) - (E_f - E_f0) - D_v - D_d - D_snap``.
+* energy released by the opening of the crack's lips ``D_lips``: in a step that releases the
+  symmetry condition where the crack is fully broken (``discretisation.crack_lips = "open"``),
+  the broken column next to the lips gives up the energy it stored in carrying the opening,
+  at fixed damage; booked like ``D_snap``;
+* balance residual ``W - (E - E_0) - (E_f - E_f0) - D_v - D_d - D_snap - D_lips``.
 
 The residual vanishes as ``dt -> 0``; its size measures the time-discretisation error.
 """
@@ -28,6 +32,7 @@ class Ledger:
     D_v: float = 0.0
     D_d: float = 0.0
     D_snap: float = 0.0
+    D_lips: float = 0.0
     E0: float = 0.0
     Ef0: float = 0.0
     E: float = 0.0
@@ -35,22 +40,23 @@ class Ledger:
 
     def start(self, E: float, Ef: float) -> None:
         """(Re)start the books at the current state."""
-        self.W_ext = self.D_v = self.D_d = self.D_snap = 0.0
+        self.W_ext = self.D_v = self.D_d = self.D_snap = self.D_lips = 0.0
         self.E0 = self.E = E
         self.Ef0 = self.Ef = Ef
 
     def book(self, E: float, Ef: float, D_v: float, D_d: float, dW: float,
-             D_snap: float = 0.0) -> None:
+             D_snap: float = 0.0, D_lips: float = 0.0) -> None:
         self.E, self.Ef = E, Ef
         self.D_v += D_v
         self.D_d += D_d
         self.D_snap += D_snap
+        self.D_lips += D_lips
         self.W_ext += dW
 
     @property
     def dissipated(self) -> float:
         """Everything that left the stored energy: fracture energy growth and dissipation."""
-        return (self.Ef - self.Ef0) + self.D_v + self.D_d + self.D_snap
+        return (self.Ef - self.Ef0) + self.D_v + self.D_d + self.D_snap + self.D_lips
 
     @property
     def residual(self) -> float:
@@ -58,7 +64,7 @@ class Ledger:
 
     def row(self) -> dict:
         return {"W_ext": self.W_ext, "D_v": self.D_v, "D_d": self.D_d, "D_snap": self.D_snap,
-                "W_frac": self.Ef - self.Ef0, "balance": self.residual}
+                "D_lips": self.D_lips, "W_frac": self.Ef - self.Ef0, "balance": self.residual}
 
     def state(self) -> dict:
         """The books as a plain dict (checkpoints)."""

@@ -351,7 +351,7 @@ class Physical(_Params):
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Discretisation(_Params):
-    """Polynomial orders of the fields.
+    """Polynomial orders of the fields, and the crack's lips on a membrane's symmetry edge.
 
     Parameters
     ----------
@@ -363,6 +363,14 @@ class Discretisation(_Params):
         Order ``k`` of the quadrature-point space of ``Cv``
         (``IntegrationRuleSpace(order=k)``, rule exact to degree ``2k``), in ``[1, 6]``;
         ``None`` (omitted in TOML) means ``max(order_u, order_d)``.
+    crack_lips : str or None
+        The symmetry condition ``u1 = 0`` on the crack line of a membrane: ``"bonded"`` (the
+        paper's: on the whole edge, so that the broken elements next to it carry the crack's
+        opening) or ``"open"`` (released where ``d = 1``: the lips are traction-free faces,
+        as they are in the model's continuum limit; the energy the broken column gives up as
+        they open is booked as ``D_lips``).  ``None`` (omitted in TOML): bonded for P1
+        displacements, open for higher orders, whose broken column folds when bonded
+        (``docs/numerics.md``).
     """
 
     SECTION: ClassVar[str] = "discretisation"
@@ -370,6 +378,7 @@ class Discretisation(_Params):
     order_u: int = 1
     order_d: int = 1
     quad_order: int | None = None
+    crack_lips: str | None = None
 
     def __post_init__(self):
         o = self.SECTION
@@ -377,11 +386,20 @@ class Discretisation(_Params):
         _set(self, "order_d", check_int(o, "order_d", self.order_d, 1, 1))
         if self.quad_order is not None:
             _set(self, "quad_order", check_int(o, "quad_order", self.quad_order, 1, 6))
+        if self.crack_lips is not None:
+            check_choice(o, "crack_lips", self.crack_lips, ("bonded", "open"))
 
     @property
     def irs_order(self) -> int:
         return self.quad_order if self.quad_order is not None else max(self.order_u,
                                                                          self.order_d)
+
+    @property
+    def lips(self) -> str:
+        """``crack_lips``, or its default for ``order_u``."""
+        if self.crack_lips is not None:
+            return self.crack_lips
+        return "bonded" if self.order_u == 1 else "open"
 
 
 @dataclass(frozen=True)

@@ -138,7 +138,7 @@ class Stepper:
     def _attempt(self, phase: Phase, dt: float, snap: bool = False):
         """One try of a step of ``dt``; ``snap``: the coupled solve may leave points of
         negative curvature, and the energy such a step releases is booked as ``D_snap``.
-        Returns ``(info, densities, reaction, external work of the step, D_snap,
+        Returns ``(info, densities, reaction, external work of the step, (D_snap, D_lips),
         measurements)``.  A non-finite value in the fields or in any measured quantity fails
         the attempt: it never reaches the history."""
         m, p = self.model, self.problem
@@ -186,15 +186,21 @@ class Stepper:
         # failed solve's counts are in its row, its iterate is not the step's)
         snapped = (info.coupled_work.get("negative_curvature", 0) and not info.coupled_fallback
                    and phase.check_balance)
-        d_snap = max(de, 0.0) if snapped else 0.0
-        de -= d_snap
+        # the same for a step that opened the crack's lips further (MembraneProblem.
+        # open_lips): the broken column there gives up the energy it stored (a step that does
+        # both books it all as D_lips)
+        opened = p.lips_released > 0 and phase.check_balance
+        released = max(de, 0.0) if (snapped or opened) else 0.0
+        d_lips = released if opened else 0.0
+        d_snap = released - d_lips
+        de -= released
         scale = max(abs(dW), abs(e["E_stored"] - self.ledger.E), e["D_v"] + e["D_d"])
         if phase.check_balance and abs(de) > self.solver.steps.balance_tol * scale and \
                 abs(de) > 1e-9 * max(abs(self.ledger.W_ext), abs(self.ledger.E), 1.0):
             raise SolverError("energy error of the step too large",
                               f"|residual| = {abs(de):.3e} > {self.solver.steps.balance_tol} x "
                               f"{scale:.3e}")
-        return info, e, R, dW, d_snap, meas
+        return info, e, R, dW, (d_snap, d_lips), meas
 
     def _step_size(self, phase: Phase) -> tuple[float, bool]:
         """Step size for the next attempt, and whether it was shortened to land on t_end."""
@@ -224,7 +230,7 @@ class Stepper:
                 # after snap_after_cuts cuts, or in the last attempt, a step may leave a point
                 # of negative curvature (Solver.snap)
                 snap = s.snap and (cuts >= s.snap_after_cuts or last)
-                info, e, R, dW, d_snap, meas = self._attempt(phase, dt, snap=snap)
+                info, e, R, dW, (d_snap, d_lips), meas = self._attempt(phase, dt, snap=snap)
                 break
             except SolverError as err:
                 reason = err.reason
@@ -236,7 +242,7 @@ class Stepper:
                 dt *= s.dt_cut
         # accepted
         p = self.problem
-        self.ledger.book(e["E_stored"], e["E_frac"], e["D_v"], e["D_d"], dW, d_snap)
+        self.ledger.book(e["E_stored"], e["E_frac"], e["D_v"], e["D_d"], dW, d_snap, d_lips)
         self.R = R
         t_old = self.t
         self.t = t_old + dt

@@ -260,28 +260,29 @@ def test_quick_cutting_regression():
 @pytest.mark.slow
 def test_quick_cutting_regression_with_quadratic_displacements():
     """The reduced cutting run of :func:`test_quick_cutting_regression` with displacements of
-    order 2 on the same band runs to its end.  The gold values are this configuration's.  Its
-    crack is faster than P1's on the same band, as at full size (5.076 against 4.33,
-    validation/cutting_speeds.csv): over a in [15, 19] by 1.22 times here, asserted in
-    [1.1, 1.35].  (With P2 the first column of elements along the crack folds between the
-    quadrature points, docs/validation.md: a treatment of those elements will move these
-    values.)"""
+    order 2 on the same band runs to its end, with the crack's lips open where it is broken
+    (the default for order 2, ``discretisation.crack_lips``).  The gold values are this
+    configuration's.  Its crack is faster than bonded P1's on the same band: over a in [15,
+    19] by 1.42 times here, asserted in [1.3, 1.55]."""
     from ngvpf.runner import run
 
-    res = run(cutting(beta=5.0, tau=0.0, quick=True, order=2), None)
+    cfg = cutting(beta=5.0, tau=0.0, quick=True, order=2)
+    assert cfg.discretisation.lips == "open"
+    res = run(cfg, None)
     s, h = res.summary, res.history
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
     # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(11.328211, rel=1e-6)
-    assert t19 == pytest.approx(13.611199, rel=1e-6)
-    assert 1.1 < (17.133930 - 14.350928) / (t19 - t15) < 1.35
-    # Gamma of eq. (25) (22.5) within 3 % (measured 2.2 % low: the crack still accelerates
-    # in this short specimen, faster than with P1)
+    assert t15 == pytest.approx(6.840731, rel=1e-6)
+    assert t19 == pytest.approx(8.806609, rel=1e-6)
+    assert 1.3 < (17.133930 - 14.350928) / (t19 - t15) < 1.55
+    # Gamma of eq. (25) (22.5) within 3 % (measured 1.3 % low: the crack still accelerates
+    # in this short specimen)
     rows = [r for r in h if r["phase"] == "propagation" and 10 <= r["a"] <= 19]
     gam = -np.polyfit([r["a"] for r in rows], [r["E_stored"] for r in rows], 1)[0]
     assert gam == pytest.approx(measure.tearing_energy_analytic(2.0, 20.0), rel=3e-2)
-    assert s["energy_balance_error"] < 0.01
+    # the balance closes to 1 % with the energy the opening lips release booked
+    assert s["energy_balance_error"] < 0.01 and s["lips_energy"] > 0.0
 
 
 @pytest.mark.slow

@@ -97,6 +97,7 @@ class PhaseFieldModel:
         self.coupled = (CoupledScheme(self)
                         if solver.scheme.coupling == "coupled" and material.damage else None)
         self._detF = None
+        self._released: set[int] = set()
         self.u_start = st.u.vec.CreateVector()
         self.d_start = st.d.vec.CreateVector()
 
@@ -133,6 +134,33 @@ class PhaseFieldModel:
         """The gradient of the incremental functional in ``u`` at the solution of the last step
         (its components at the loaded dofs are the reactions)."""
         return self.staggered.newton.r
+
+    # -- free dofs ---------------------------------------------------------------------------
+    def release_displacement_dofs(self, dofs: np.ndarray) -> None:
+        """Make exactly ``dofs`` free beyond the displacement space's own free dofs (Dirichlet
+        conditions released; those of an earlier call that ``dofs`` leaves out are fixed
+        again, at their current values).  Every solver sees the new free set at its next
+        factorisation."""
+        st = self.state
+        new = {int(i) for i in dofs}
+        gone, added = self._released - new, new - self._released
+        if not (gone or added):
+            return
+        for i in added:
+            st.free_u.Set(i)
+        for i in gone:
+            st.free_u.Clear(i)
+        self.staggered.newton.inv = None
+        if self.coupled is not None:
+            free = self.coupled.newton.free
+            free[list(added)] = True
+            free[list(gone)] = False
+        self._released = new
+
+    @property
+    def released_displacement_dofs(self) -> np.ndarray:
+        """The dofs :meth:`release_displacement_dofs` made free, sorted."""
+        return np.array(sorted(self._released), dtype=int)
 
     # -- admissibility -----------------------------------------------------------------------
     def jacobians(self, vec) -> np.ndarray:

@@ -14,6 +14,11 @@ class LoadedProblem:
     homogeneous body).
     """
 
+    #: displacement dofs whose Dirichlet condition the current attempt has released beyond
+    #: the last accepted step's (a membrane's open lips, ``MembraneProblem.open_lips``): the
+    #: energy the step releases there is booked as ``D_lips``
+    lips_released = 0
+
     def _init_load(self):
         self.ubar = self.ubar_n = self.ubar_prev = 0.0
         self._u_prev = self.model.u.vec.CreateVector()

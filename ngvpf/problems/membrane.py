@@ -64,6 +64,9 @@ class MembraneProblem(LoadedProblem):
         self.edge_y = xy[self.edge_vertices, 1]
         self.a_n = geometry.crack_length
         self.tip_level = 0.5
+        self._lips = self._lip_dofs() if discretisation.lips == "open" else None
+        #: the u1 dofs of the open lips in the last accepted step
+        self._lips_accepted = np.zeros(0, dtype=int)
 
     # -- boundary conditions -----------------------------------------------------------------
     def stretch(self) -> float:
@@ -73,16 +76,69 @@ class MembraneProblem(LoadedProblem):
         dv = self.model.d.vec.FV().NumPy()
         dv[self.crack_dofs] = value
 
+    def _lip_dofs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The symmetry edge's segments: their two vertices, the x-displacement dofs of those
+        vertices, and the x-displacement dofs interior to each segment (order >= 2), one row
+        per segment."""
+        V = self.model.V
+        half = V.ndof // 2            # VectorH1: the x-component dofs come first
+        verts, vdofs, inner = [], [], []
+        for el in self.mesh.Elements(ngs.BND):
+            if el.mat not in ("crack", "ligament"):
+                continue
+            xd = [i for i in V.GetDofNrs(el) if 0 <= i < half]
+            verts.append([v.nr for v in el.vertices])
+            vdofs.append(xd[:2])
+            inner.append(xd[2:])
+        return (np.array(verts, dtype=int), np.array(vdofs, dtype=int),
+                np.array(inner, dtype=int).reshape(len(verts), -1))
+
+    def lip_dofs(self, d: np.ndarray) -> np.ndarray:
+        """The ``u1`` dofs of the open lips for the phase field ``d``: at the symmetry edge's
+        vertices where ``d`` is 1, and inside its segments whose two vertices are."""
+        verts, vdofs, inner = self._lips
+        broken = d[verts] >= 1.0
+        return np.concatenate([vdofs[broken], inner[broken.all(axis=1)].ravel()])
+
+    def open_lips(self, d: np.ndarray) -> None:
+        """With ``discretisation.crack_lips = "open"``: the symmetry condition ``u1 = 0`` holds
+        only where the crack is not fully broken (``d < 1``); the lips are traction-free faces
+        elsewhere.  :attr:`lips_released` counts the dofs released beyond the last accepted
+        step's (the step's energy balance books what they release as ``D_lips``)."""
+        if self._lips is None:
+            return
+        dofs = self.lip_dofs(d)
+        self.model.release_displacement_dofs(dofs)
+        self.lips_released = int(np.setdiff1d(dofs, self._lips_accepted).size)
+
+    def restore(self) -> None:
+        super().restore()
+        self.open_lips(self.model.d_n.vec.FV().NumPy())
+
     def accept(self) -> None:
         super().accept()
         self.a_n = self.crack_tip()
+        self.settle_lips()
+
+    def settle_lips(self) -> None:
+        """The lips open now are those of the accepted state (nothing for the next step to
+        book)."""
+        if self._lips is not None:
+            self._lips_accepted = self.model.released_displacement_dofs
+        self.lips_released = 0
 
     def state(self) -> dict:
-        return {**super().state(), "a": self.a_n}
+        out = {**super().state(), "a": self.a_n}
+        if self._lips is not None:
+            out["open_lips"] = self._lips_accepted
+        return out
 
     def set_state(self, state: dict) -> None:
         super().set_state(state)
         self.a_n = state["a"]
+        if self._lips is not None:
+            self._lips_accepted = np.asarray(state["open_lips"], dtype=int)
+            self.model.release_displacement_dofs(self._lips_accepted)
 
     # -- measurements ------------------------------------------------------------------------
     #: nominal stress = reaction / reaction_scale (height x unit thickness)
@@ -226,6 +282,8 @@ class CuttingCase(Case):
         out["snap_energy"] = led.D_snap
         out["snap_steps"] = sum(1 for r in rows if r.get("coupled_negative_curvature", 0)
                                 and not r.get("coupled_fallback", 0))
+        # released by the opening of the lips (discretisation.crack_lips = "open")
+        out["lips_energy"] = led.D_lips
         if out["arrested"]:
             out.update(steady_speed=0.0, tearing_energy=None, tearing_energy_viscous=None,
                        tearing_energy_fracture=None, phases=None)
@@ -291,6 +349,9 @@ class PrenotchedCase(Case):
         p.set_d_boundary(1.0)
         m.d_n.vec.data = m.d.vec
         m.d_prev.data = m.d.vec
+        # the pre-crack's lips are open from the start (the specimen is unstretched)
+        p.open_lips(m.d_n.vec.FV().NumPy())
+        p.settle_lips()
         xy = np.array([v.point for v in p.mesh.vertices])
         self.ahead = np.flatnonzero(xy[:, 1] > g.crack_length + ld.onset_margin)
         self.peak = None          # (stress, row, field arrays) at the largest stress so far
@@ -356,6 +417,8 @@ class PrenotchedCase(Case):
                "tau": cfg.material.tau, "band_h": cfg.geometry.band_h}
         led = stepper.ledger
         out["energy_balance_error"] = abs(led.residual) / max(abs(led.W_ext), 1e-300)
+        # released by the growth of the open lips (discretisation.crack_lips = "open")
+        out["lips_energy"] = led.D_lips
         io = next((i for i, r in enumerate(h) if r["d_ahead"] > ld.onset_level), None)
         if io is not None:
             out["onset_stretch"] = h[io]["stretch"]

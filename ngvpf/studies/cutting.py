@@ -32,7 +32,7 @@ def cutting(lambda_pre: float = 2.0, beta: float = 5.0, chi: float = 15.0, tau: 
             band_h: float | None = None, order: int = 1, dt: float | None = None,
             quick: bool = False, band_mesh: str | None = None, band_diagonal: str | None = None,
             band_h_across: float | None = None, specimen: str | None = None,
-            solver: dict | None = None) -> CuttingRun:
+            solver: dict | None = None, crack_lips: str | None = None) -> CuttingRun:
     """The cutting run with the given parameters, at the recommended numerics.
 
     Parameters
@@ -60,6 +60,9 @@ def cutting(lambda_pre: float = 2.0, beta: float = 5.0, chi: float = 15.0, tau: 
         paper's, or ``pure_shear_reduced`` with ``quick``).
     solver : dict or None
         Changes of the solver's groups, e.g. ``{"steps": {"dd_target": 0.05}}``.
+    crack_lips : str or None
+        ``"bonded"`` or ``"open"`` (``discretisation.crack_lips``; ``None``: bonded for P1,
+        open for higher orders).
     """
     geom = {k: v for k, v in dict(band_h=band_h, band_mesh=band_mesh,
                                   band_diagonal=band_diagonal,
@@ -80,7 +83,7 @@ def cutting(lambda_pre: float = 2.0, beta: float = 5.0, chi: float = 15.0, tau: 
                                                 dd_target=1.0, balance_tol=1.0)})
     return CuttingRun(material=Material(beta=beta, chi=chi, tau=tau),
                       geometry=geometry_spec(specimen, **geom),
-                      discretisation=Discretisation(order_u=order),
+                      discretisation=Discretisation(order_u=order, crack_lips=crack_lips),
                       solver=Solver().changed(**merge(changes, solver or {})),
                       loading=CuttingLoading(**load), output=Output(**out))
 
@@ -150,6 +153,9 @@ class CuttingStudy(Study):
                             "--band-mesh)")
         p.add_argument("--order", type=int, default=1,
                        help="polynomial order of the displacements (default 1)")
+        p.add_argument("--crack-lips", choices=("bonded", "open"), default=None,
+                       help="u1 = 0 on the whole symmetry edge (bonded) or only where the crack "
+                            "is not broken (open; default: bonded for order 1, open above)")
         p.add_argument("--dt", type=float, default=None,
                        help="fixed time step in tau_d (default: adaptive)")
         p.add_argument("--a-stop", type=float, default=None,
@@ -168,7 +174,8 @@ class CuttingStudy(Study):
                       o.get("tau", 0.0), o.get("band_h"), o.get("order", 1), o.get("dt"),
                       quick=quick, band_mesh=o.get("band_mesh"),
                       band_diagonal=o.get("band_diagonal"),
-                      band_h_across=o.get("band_h_across"), specimen=o.get("specimen"))
+                      band_h_across=o.get("band_h_across"), specimen=o.get("specimen"),
+                      crack_lips=o.get("crack_lips"))
         load = {k: o[k] for k in ("a_stop", "t_max", "insert_viscous") if o.get(k) is not None}
         if load:
             cfg = cfg.replace(loading=cfg.loading.replace(**load))
