@@ -100,40 +100,6 @@ def test_open_lips_unload_the_broken_column_and_book_what_it_releases(bonded_and
         assert rows[0]["D_lips"] > 0.5 * led.D_lips
 
 
-def test_a_run_with_open_lips_resumes_exactly(tmp_path):
-    """A run with open lips stopped after a checkpoint and resumed gives the uninterrupted
-    history: the open set is part of the checkpoint (the lips opened before it stay open, and
-    the first step after it books no release of its own)."""
-    from ngvpf import results
-    from ngvpf.runner import _prepare_dir, run
-
-    cfg = _config("open")
-    run(cfg, tmp_path / "ref", threads=1)
-    out = tmp_path / "cut"
-    _prepare_dir(out, cfg, False, False)
-    r = Run(cfg, out, checkpoint_every=40)
-    r.start(False)
-
-    class Stop(Exception):
-        pass
-
-    orig = r._on_step
-
-    def hook(row):
-        orig(row)
-        if row["step"] == 45:
-            raise Stop()
-    r.stepper.on_step = hook
-    with pytest.raises(Stop):
-        r.execute()
-    run(cfg, out, resume=True, threads=1)
-    h, h_ref = (results.read_csv(d / "history.csv") for d in (out, tmp_path / "ref"))
-    assert len(h) == len(h_ref)
-    for key in ("t", "a", "E_stored", "D_lips", "balance"):
-        np.testing.assert_allclose([x[key] for x in h], [x[key] for x in h_ref],
-                                   rtol=1e-9, atol=1e-12)
-
-
 @pytest.mark.slow
 def test_quadratic_displacements_run_on_past_the_inserted_cut():
     """P2 on the paper's specimen and the default band, elastic: with bonded lips the broken

@@ -123,14 +123,24 @@ def test_output_directory_guards(tmp_path):
         run(relax_cfg(), tmp_path / "afile" / "out")
 
 
-def test_resume_in_process_matches_uninterrupted(tmp_path):
-    """Stop a run after a checkpoint (by a failing hook), resume it: same history."""
-    ref = run(relax_cfg(), tmp_path / "ref")
+def open_lips_cfg():
+    """The reduced cutting run with open lips to a = 8."""
+    cfg = cutting(tau=0.0, quick=True, crack_lips="open")
+    return cfg.replace(loading=cfg.loading.replace(a_stop=8.0))
+
+
+@pytest.mark.parametrize("make, every, stop", [(relax_cfg, 7, 17), (open_lips_cfg, 40, 45)],
+                         ids=["bar", "cutting_open_lips"])
+def test_resume_in_process_matches_uninterrupted(tmp_path, make, every, stop):
+    """Stop a run after a checkpoint (by a failing hook), resume it: same history.  With open
+    lips the open set is part of the checkpoint: the lips opened before it stay open, and the
+    first step after it books no release of its own."""
+    ref = run(make(), tmp_path / "ref", threads=1)
     from ngvpf.runner import Run, _prepare_dir
-    cfg = relax_cfg()
+    cfg = make()
     out = tmp_path / "cut"
     _prepare_dir(out, cfg, False, False)
-    r = Run(cfg, out, checkpoint_every=7)
+    r = Run(cfg, out, checkpoint_every=every)
     r.start(False)
 
     class Stop(Exception):
@@ -140,15 +150,17 @@ def test_resume_in_process_matches_uninterrupted(tmp_path):
 
     def hook(row):
         orig(row)
-        if row["step"] == 17:
+        if row["step"] == stop:
             raise Stop()
     r.stepper.on_step = hook
     with pytest.raises(Stop):
         r.execute()
-    res = run(cfg, out, resume=True)
+    res = run(cfg, out, resume=True, threads=1)
     h = results.read_csv(out / "history.csv")
     assert_rows_close(h, results.read_csv(tmp_path / "ref" / "history.csv"))
-    assert res.summary["apparent_time"] == pytest.approx(ref.summary["apparent_time"], rel=1e-10)
+    for key in ("apparent_time", "lips_energy"):
+        if key in ref.summary:
+            assert res.summary[key] == pytest.approx(ref.summary[key], rel=1e-10)
 
 
 def test_a_stop_file_ends_a_run_and_a_resume_continues_it(tmp_path):
