@@ -67,8 +67,11 @@ CONFIGS = {
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "
                     "(scheme.predictor_d_max 0)",
                     {"solver": {"scheme": {"predictor_d_max": 0.0}}}),
-    "p2": ("P2 displacements (d stays P1) on netgen's band h 0.25, coupled, BDF2, adaptive "
-           "dt", {"order": 2, "band_mesh": "free"}),
+    "p2": ("P2 displacements (d stays P1) on netgen's band h 0.25, bonded lips, coupled, "
+           "BDF2, adaptive dt", {"order": 2, "band_mesh": "free", "crack_lips": "bonded"}),
+    "p2_default": ("P2 displacements (d stays P1) on the default band, open lips (the default "
+                   "for order 2), coupled, BDF2, adaptive dt", {"order": 2}),
+    "open": ("default with open lips (discretisation.crack_lips)", {"crack_lips": "open"}),
     "fine": ("netgen's band h 0.177 (the band size / sqrt 2): P1, coupled, BDF2, adaptive dt",
              {"band_h": 0.177, "band_mesh": "free"}),
     "structured": ("structured band: P1, band h 0.25 in squares cut by alternating diagonals, "

@@ -271,3 +271,16 @@ def test_bench_paper_times_studies_in_each_variant(tmp_path):
     assert moved and all(0.0 <= x < 0.05 for x in moved.values())
     assert rep["total_wall_s"]["default"] == pytest.approx(rows["default"]["wall_s"])
     assert "whole paper" in proc.stdout
+
+
+def test_bench_cutting_configurations_build_with_their_lips():
+    """Every configuration of ``bench/cutting.py`` builds; the P2 ones say which lips they
+    have (netgen's band: bonded, as measured in docs/numerics.md; the default band: open)."""
+    bench = _bench_module("cutting")
+    cfgs = {name: bench.config_for(name, 0.0, None, quick=True) for name in bench.CONFIGS}
+    assert cfgs["default"].discretisation.lips == "bonded"
+    assert cfgs["open"].discretisation.lips == "open"
+    assert (cfgs["p2"].discretisation.order_u, cfgs["p2"].discretisation.lips) == (2, "bonded")
+    assert (cfgs["p2_default"].discretisation.order_u,
+            cfgs["p2_default"].discretisation.lips) == (2, "open")
+    assert cfgs["p2_default"].geometry == cfgs["default"].geometry
