@@ -18,8 +18,8 @@ def _config(lips: str, a_stop: float = 8.0):
     return cfg.replace(loading=cfg.loading.replace(a_stop=a_stop))
 
 
-def _run(lips: str, **kw) -> Run:
-    r = Run(_config(lips, **kw), None)
+def _run(lips: str) -> Run:
+    r = Run(_config(lips), None)
     r.start(False)
     r.execute()
     return r

@@ -86,6 +86,7 @@ class MembraneProblem(LoadedProblem):
         for el in self.mesh.Elements(ngs.BND):
             if el.mat not in ("crack", "ligament"):
                 continue
+            # a segment lists its vertex dofs first, then those of its interior
             xd = [i for i in V.GetDofNrs(el) if 0 <= i < half]
             verts.append([v.nr for v in el.vertices])
             vdofs.append(xd[:2])
@@ -93,7 +94,7 @@ class MembraneProblem(LoadedProblem):
         return (np.array(verts, dtype=int), np.array(vdofs, dtype=int),
                 np.array(inner, dtype=int).reshape(len(verts), -1))
 
-    def lip_dofs(self, d: np.ndarray) -> np.ndarray:
+    def _open_set(self, d: np.ndarray) -> np.ndarray:
         """The ``u1`` dofs of the open lips for the phase field ``d``: at the symmetry edge's
         vertices where ``d`` is 1, and inside its segments whose two vertices are."""
         verts, vdofs, inner = self._lips
@@ -107,7 +108,7 @@ class MembraneProblem(LoadedProblem):
         step's (the step's energy balance books what they release as ``D_lips``)."""
         if self._lips is None:
             return
-        dofs = self.lip_dofs(d)
+        dofs = self._open_set(d)
         self.model.release_displacement_dofs(dofs)
         self.lips_released = int(np.setdiff1d(dofs, self._lips_accepted).size)
 
@@ -417,7 +418,7 @@ class PrenotchedCase(Case):
                "tau": cfg.material.tau, "band_h": cfg.geometry.band_h}
         led = stepper.ledger
         out["energy_balance_error"] = abs(led.residual) / max(abs(led.W_ext), 1e-300)
-        # released by the growth of the open lips (discretisation.crack_lips = "open")
+        # released by the opening of the lips (discretisation.crack_lips = "open")
         out["lips_energy"] = led.D_lips
         io = next((i for i, r in enumerate(h) if r["d_ahead"] > ld.onset_level), None)
         if io is not None:
