@@ -116,11 +116,72 @@ def field_functions(model, u_prev_vec, dt: float, lambda_pre: float | None = Non
     return out
 
 
+#: VTK cell type and reference vertices (in NGSolve's vertex order) of the elements a snapshot
+#: holds, by the mesh's dimension: segments (the bar) and triangles (the membranes)
+_VTK_CELLS = {1: (3, [(0.0,), (1.0,)]), 2: (5, [(1.0, 0.0), (0.0, 1.0), (0.0, 0.0)])}
+_SIMPLEX = {1: ngs.ET.SEGM, 2: ngs.ET.TRIG}
+
+
 def write_vtk(mesh, fields: dict, path: Path) -> Path:
-    """``path.vtu`` with the fields (single precision), written to a temporary name in the same
-    folder and renamed, so that no half-written file is left."""
+    """``path.vtu``: the fields at the vertices of every element, each element with points of
+    its own (a field discontinuous across elements, such as a stress of P1 displacements, is
+    drawn as it is), in single precision; written to a temporary name in the same folder and
+    renamed, so that no half-written file is left.
+
+    The values are those of ``ngsolve.VTKOutput`` without subdivision, evaluated at all
+    elements' vertices at once (one vectorised evaluation of the compiled expression per
+    field: a thirtieth of ``VTKOutput``'s time on the cutting meshes) and written as raw
+    appended binary data.  On segments (the bar) ``VTKOutput`` writes ``inf`` for every field
+    with a derivative; these are its values.  A mesh of other elements is written by
+    ``VTKOutput``."""
     names = [k for k in fields if not k.startswith("_")]
     path = Path(path)
+    target = Path(str(path) + ".vtu")
+    dim = mesh.dim
+    if dim not in _VTK_CELLS or any(el.type != _SIMPLEX[dim] for el in mesh.Elements(ngs.VOL)):
+        return _write_vtk_ngsolve(mesh, fields, names, path)
+    cell_type, ref = _VTK_CELLS[dim]
+    k = len(ref)
+    pts = mesh.MapToAllElements(ngs.IntegrationRule(ref, [0.0] * k), ngs.VOL)
+    xyz = ngs.CoefficientFunction((ngs.x, ngs.y if dim > 1 else 0.0, 0.0))
+    n = mesh.ne * k
+    arrays = [("Points", np.asarray(xyz(pts), dtype="<f4").reshape(n, 3))]
+    for name in names:
+        # NGSolve's expression compiler (no C++): a tenth of the interpreted evaluation's time
+        cf = ngs.CoefficientFunction(fields[name]).Compile()
+        arrays.append((name, np.asarray(cf(pts), dtype="<f4").reshape(n, cf.dim)))
+    cells = [("connectivity", np.arange(n, dtype="<i4")),
+             ("offsets", np.arange(k, n + 1, k, dtype="<i4")),
+             ("types", np.full(mesh.ne, cell_type, dtype="u1"))]
+    vtk_type = {np.dtype("<f4"): "Float32", np.dtype("<i4"): "Int32", np.dtype("u1"): "UInt8"}
+    offset = 0
+    blocks = []
+
+    def entry(name, a, extra=""):
+        nonlocal offset
+        data = np.ascontiguousarray(a).tobytes()
+        blocks.append(np.uint64(len(data)).tobytes() + data)
+        comps = f' NumberOfComponents="{a.shape[1]}"' if a.ndim > 1 else ""
+        line = (f'<DataArray type="{vtk_type[a.dtype]}" Name={quoteattr(name)}{comps} '
+                f'format="appended" offset="{offset}"/>\n')
+        offset += 8 + len(data)
+        return line
+
+    head = ['<?xml version="1.0"?>\n',
+            '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+            'header_type="UInt64">\n<UnstructuredGrid>\n',
+            f'<Piece NumberOfPoints="{n}" NumberOfCells="{mesh.ne}">\n<Points>\n',
+            entry(*arrays[0]), '</Points>\n<Cells>\n',
+            *(entry(name, a) for name, a in cells), '</Cells>\n<PointData>\n',
+            *(entry(name, a) for name, a in arrays[1:]),
+            '</PointData>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding="raw">\n_']
+    results.atomic_write_bytes(target, "".join(head).encode() + b"".join(blocks)
+                               + b"\n</AppendedData>\n</VTKFile>\n")
+    return target
+
+
+def _write_vtk_ngsolve(mesh, fields: dict, names: list[str], path: Path) -> Path:
+    """:func:`write_vtk` by ``ngsolve.VTKOutput`` (elements of other kinds)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.parent / f".{path.name}.tmp"
     vtk = ngs.VTKOutput(mesh, coefs=[ngs.CoefficientFunction(fields[k]) for k in names],
@@ -180,6 +241,6 @@ def vertex_values(mesh, fields: dict) -> dict:
         cf = ngs.CoefficientFunction(cf)
         if cf.dim != 1:
             continue
-        gf.Set(cf)
+        gf.Set(cf.Compile())
         out[k] = gf.vec.FV().NumPy()[: len(xy)].copy()
     return out
