@@ -62,6 +62,8 @@ CONFIGS = {
     "following": ("default with the factorisation pattern following the active set "
                   "(pattern_rings 0: a new symbolic analysis at every change)",
                   {"solver": {"scheme": {"pattern_rings": 0}}}),
+    "whole_hessian": ("default with the coupled Hessian assembled whole at every iteration "
+                      "(scheme.hessian_radius 0)", {"solver": {"scheme": {"hessian_radius": 0.0}}}),
     "global": ("default without the local solve at the damage front before each coupled "
                "solve (scheme.local_radius 0)", {"solver": {"scheme": {"local_radius": 0.0}}}),
     "u_predictor": ("default with each step started from d = d_n, only u extrapolated "

@@ -325,6 +325,122 @@ class PatchForm:
         self.split.add_quadratic_hessian(x, self.nonlinear.mat)
 
 
+class NearFieldHessian:
+    """A :class:`SplitEnergyForm` whose Hessian is assembled anew on a set of elements only
+    (the *near field*), the rest taken from an earlier assembly.
+
+    The energy and the gradient are the whole form's, exact; the Hessian is
+
+        K(x) = [K_nl(x_ref) - K_nl,near(x_ref)] + K_nl,near(x) + K_q,
+
+    the nonlinear part's contributions of the elements outside the near set frozen at the
+    reference point ``x_ref`` of the last :meth:`refresh`.  A Newton iteration with it is a
+    modified Newton step: it converges to the same minimiser (the stopping test measures the
+    exact gradient), at a rate set by how far the frozen far field has moved since ``x_ref``.
+    Where the fields change only near a crack tip, the far field's Hessian is nearly the same
+    from step to step, and a step's assembly costs the near field's.
+
+    Parameters
+    ----------
+    split : SplitEnergyForm
+        The whole form: its energy and gradient are used as they are, its nonlinear density
+        is assembled over the near set, its matrix ``mat`` receives the sum.
+    n_elements : int
+        Number of elements of the mesh.
+
+    The solvers need the same four things of it as of a :class:`SplitEnergyForm`.  Before the
+    first :meth:`refresh`, :meth:`AssembleLinearization` assembles the whole form.
+    """
+
+    def __init__(self, split: SplitEnergyForm, n_elements: int):
+        self.split = split
+        self.near_elements = ngs.BitArray(n_elements)
+        self.near_elements.Set()
+        self.near = ngs.BilinearForm(split.space, symmetric=True)
+        self.near += ngs.Variation(split.nonlinear_density * split.dx)
+        for integrator in self.near.integrators:
+            integrator.SetDefinedOnElements(self.near_elements)
+        self._far = None               # K_nl(x_ref) - K_nl,near(x_ref), the matrix's values
+        #: number of elements in the near set (all before the first refresh)
+        self.n_near = n_elements
+        #: how many times the whole Hessian was assembled (refreshes)
+        self.refreshes = 0
+
+    @property
+    def mat(self) -> ngs.BaseMatrix:
+        return self.split.mat
+
+    @property
+    def fresh(self) -> bool:
+        """Whether the next assembly is of the whole form (no reference yet)."""
+        return self._far is None
+
+    def Energy(self, x) -> float:
+        return self.split.Energy(x)
+
+    def Apply(self, x, r) -> None:
+        self.split.Apply(x, r)
+
+    def refresh(self, x, near: np.ndarray) -> None:
+        """Assemble the whole Hessian at ``x`` (into :attr:`mat`) and take ``x`` as the
+        reference of the far field; ``near`` (a mask of the elements) is the near set from
+        now on."""
+        split = self.split
+        split.nonlinear.AssembleLinearization(x)
+        if self._far is None:
+            # the near form's matrix graph is built at its first assembly over the elements
+            # selected then: over all of them, so that it has the whole form's pattern
+            self.near_elements.Set()
+            self.near.AssembleLinearization(x)
+            if not _same_pattern(self.near.mat, split.mat):
+                raise RuntimeError("NearFieldHessian: the near form's pattern differs from the "
+                                   "whole form's")
+            self._far = split.mat.AsVector().CreateVector()
+        self.near_elements.Clear()
+        for i in np.flatnonzero(near):
+            self.near_elements.Set(int(i))
+        self.n_near = int(np.count_nonzero(near))
+        self.near.AssembleLinearization(x)
+        self._far.data = split.mat.AsVector() - self.near.mat.AsVector()
+        split.add_quadratic_hessian(x, split.mat)
+        self.refreshes += 1
+
+    def forget(self) -> None:
+        """Drop the reference: the next assembly is of the whole form."""
+        self._far = None
+
+    def far_values(self) -> np.ndarray | None:
+        """A copy of the frozen far field's matrix values (``None`` before a refresh)."""
+        return None if self._far is None else self._far.FV().NumPy().copy()
+
+    def set_far(self, x, values: np.ndarray, near: np.ndarray) -> None:
+        """Continue from :meth:`far_values` and the near set ``near`` of an earlier refresh
+        (a checkpoint): the next assemblies are those the run would have made; ``x`` is any
+        vector of the space (for the matrix graphs)."""
+        self.split.nonlinear.AssembleLinearization(x)
+        self.near_elements.Set()
+        self.near.AssembleLinearization(x)
+        if self._far is None:
+            self._far = self.split.mat.AsVector().CreateVector()
+        if len(values) != len(self._far):
+            raise ValueError(f"NearFieldHessian: {len(values)} far-field values for a matrix "
+                             f"of {len(self._far)}")
+        self._far.FV().NumPy()[:] = values
+        self.near_elements.Clear()
+        for i in np.flatnonzero(near):
+            self.near_elements.Set(int(i))
+        self.n_near = int(np.count_nonzero(near))
+
+    def AssembleLinearization(self, x) -> None:
+        if self._far is None:
+            self.split.AssembleLinearization(x)
+            return
+        self.near.AssembleLinearization(x)
+        mat = self.split.mat.AsVector()
+        mat.data = self._far + self.near.mat.AsVector()
+        self.split.add_quadratic_hessian(x, self.split.mat)
+
+
 def _same_key(a, b) -> bool:
     return len(a) == len(b) and all(
         np.array_equal(p, q) if isinstance(p, np.ndarray) or isinstance(q, np.ndarray)

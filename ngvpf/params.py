@@ -331,7 +331,14 @@ class Physical(_Params):
 
     def material(self, residual: float = 1e-6) -> Material:
         """The dimensionless material of these constants."""
-        return Material(beta=self.mu_neq / self.mu_eq, chi=self.G_c / (self.l_f * self.mu_eq),
+        scale = self.l_f * self.mu_eq
+        if scale == 0.0:
+            # (both positive, but their product is below the smallest double)
+            raise ParameterError(f"physical.l_f * physical.mu_eq = {self.l_f!r} x "
+                                 f"{self.mu_eq!r} underflows to 0: chi = G_c/(l_f mu_eq) "
+                                 f"cannot be formed; give the constants in units closer to 1",
+                                 "physical.l_f")
+        return Material(beta=self.mu_neq / self.mu_eq, chi=self.G_c / scale,
                         tau=self.tau_v / self.tau_d, residual=residual)
 
     def scale(self, dimension: str) -> float:
@@ -584,13 +591,25 @@ class Scheme(_Params):
         ``coupling = "coupled"`` with ``sparsecholesky``: the factorised pattern holds the
         free d-dofs and this many rings of neighbours, analysed anew only when a free d-dof
         leaves it; 0 follows the active set.  In ``[0, 100]``.
+    hessian_radius : float
+        ``coupling = "coupled"``: the coupled Hessian is assembled anew only on the elements
+        within this distance (in ``l_f``) of the damage front, the rest taken from the last
+        whole assembly (:class:`~ngvpf.forms.NearFieldHessian`, a modified Newton step); 0
+        assembles it whole at every iteration.  In ``[0, 100]``; the solution does not depend
+        on it beyond the Newton tolerance.
+    hessian_refresh : int
+        With ``hessian_radius > 0``: the whole Hessian is assembled again after at most this
+        many coupled solves, and whenever the local solve's patch (without one, the elements
+        within half of ``hessian_radius`` of the front) leaves the near set, the step length
+        changes by more than a quarter or a solve with the older far field fails.  In
+        ``[1, 10000]``.
     rk_safety : float
         ``viscous = "rk5"``: fraction of the stability limit a sub-step may use, in
         ``(0, 1]``.
     """
 
     SECTION: ClassVar[str] = "solver.scheme"
-    UNITS: ClassVar[dict] = {"local_radius": "length"}
+    UNITS: ClassVar[dict] = {"local_radius": "length", "hessian_radius": "length"}
 
     coupling: str = "coupled"
     time: str = "bdf2"
@@ -600,6 +619,8 @@ class Scheme(_Params):
     predictor_d_order: int = 2
     local_radius: float = 1.5
     pattern_rings: int = 3
+    hessian_radius: float = 4.0
+    hessian_refresh: int = 20
     rk_safety: float = 0.9
 
     def __post_init__(self):
@@ -618,6 +639,10 @@ class Scheme(_Params):
                                                   self.predictor_d_order, 1, 2))
         _set(self, "local_radius", check_real(o, "local_radius", self.local_radius, 0.0, 100.0))
         _set(self, "pattern_rings", check_int(o, "pattern_rings", self.pattern_rings, 0, 100))
+        _set(self, "hessian_radius", check_real(o, "hessian_radius", self.hessian_radius, 0.0,
+                                                100.0))
+        _set(self, "hessian_refresh", check_int(o, "hessian_refresh", self.hessian_refresh, 1,
+                                                10000))
         _set(self, "rk_safety", check_real(o, "rk_safety", self.rk_safety, 0.0, 1.0,
                                            lo_open=True))
 

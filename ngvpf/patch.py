@@ -53,14 +53,15 @@ class FrontPatch:
         self._dofs_of = sp.csr_matrix((np.ones(len(rows)), (rows, cols)),
                                       shape=(ne, space.ndof)).T.tocsr()
 
-    def elements(self, change: np.ndarray) -> np.ndarray | None:
+    def elements(self, change: np.ndarray, radius: float | None = None) -> np.ndarray | None:
         """Mask of the patch's elements for the damage change ``change`` (one value per
-        vertex), or ``None`` when nothing changes."""
+        vertex), or ``None`` when nothing changes; ``radius`` in place of the patch's own."""
         top = float(np.max(change, initial=0.0))
         if not top > 0.0:
             return None
         seeds = self.points[change >= self.seed_fraction * top]
-        dist, _ = cKDTree(seeds).query(self.centroids, distance_upper_bound=self.radius)
+        dist, _ = cKDTree(seeds).query(self.centroids, distance_upper_bound=(
+            self.radius if radius is None else radius))
         return np.isfinite(dist)
 
     def interior(self, elements: np.ndarray) -> np.ndarray:

@@ -274,7 +274,7 @@ def primal_dual_active_set(K: sp.csr_matrix, r0: np.ndarray, d0: np.ndarray, low
 #: the work counts of a coupled solve (fields of :class:`CoupledInfo`, history columns
 #: ``coupled_<name>``)
 COUPLED_WORK = ("factorisations", "halvings", "short_steps", "chords", "negative_curvature",
-                "local_iterations", "local_failures")
+                "local_iterations", "local_failures", "refreshes")
 
 
 @dataclass
@@ -287,7 +287,9 @@ class CoupledInfo:
     :meth:`ProjectedNewton._chord`), ``negative_curvature`` (iterations that left a point
     of negative curvature, :attr:`ProjectedNewton.negative_curvature`), and the Newton
     iterations and failures of the local solve before it
-    (:meth:`ngvpf.model.schemes.CoupledScheme.solve`; not in ``iterations``)."""
+    (:meth:`ngvpf.model.schemes.CoupledScheme.solve`; not in ``iterations``), and the whole
+    assemblies of the Hessian of a near-field solve (``scheme.hessian_radius``,
+    :class:`~ngvpf.forms.NearFieldHessian`; 0 without it)."""
 
     iterations: int
     decrement: float
@@ -299,6 +301,7 @@ class CoupledInfo:
     negative_curvature: int = 0
     local_iterations: int = 0
     local_failures: int = 0
+    refreshes: int = 0
 
 
 class _SubmatrixSolve(ngs.BaseMatrix):

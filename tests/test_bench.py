@@ -275,9 +275,14 @@ def test_bench_paper_times_studies_in_each_variant(tmp_path):
 
 def test_bench_cutting_configurations_build_with_their_lips():
     """Every configuration of ``bench/cutting.py`` builds; the P2 ones say which lips they
-    have (netgen's band: bonded, as measured in docs/numerics.md; the default band: open)."""
+    have (netgen's band: bonded, as measured in docs/numerics.md; the default band: open);
+    ``whole_hessian`` is the default with the Hessian assembled whole, nothing else changed."""
     bench = _bench_module("cutting")
     cfgs = {name: bench.config_for(name, 0.0, None, quick=True) for name in bench.CONFIGS}
+    assert cfgs["default"].solver.scheme.hessian_radius > 0
+    whole = cfgs["whole_hessian"]
+    assert whole.solver.scheme.hessian_radius == 0
+    assert whole.replace(solver=cfgs["default"].solver) == cfgs["default"]
     assert cfgs["default"].discretisation.lips == "bonded"
     assert cfgs["open"].discretisation.lips == "open"
     assert (cfgs["p2"].discretisation.order_u, cfgs["p2"].discretisation.lips) == (2, "bonded")

@@ -355,8 +355,10 @@ def test_a_fallback_keeps_the_failed_coupled_solves_work():
     assert info.coupled_fallback and info.staggered > 0
     assert info.coupled_work["factorisations"] >= 1
     assert info.coupled_work["local_iterations"] >= 1
-    # the rest are the global solve's own counts
-    local = {"local_iterations": info.coupled_work["local_iterations"], "local_failures": 0}
+    # the rest are the global solve's own counts (the scheme's: the local solve, and the
+    # whole assembly of the near-field Hessian at its first solve with a front)
+    local = {"local_iterations": info.coupled_work["local_iterations"], "local_failures": 0,
+             "refreshes": 1}
     assert info.coupled_work == {**c.work, **local}
 
 

@@ -258,6 +258,37 @@ def test_quick_cutting_regression():
 
 
 @pytest.mark.slow
+def test_near_field_hessian_gives_the_whole_hessians_crack():
+    """The reduced viscous cutting run (beta 5, tau 0.1, a = 5 -> 9) with the coupled Hessian
+    assembled near the front (the default, ``scheme.hessian_radius``) and whole: the same
+    crack to within the Newton tolerance's effect (the time to reach a = 8.5 measured 1.6e-5
+    apart, asserted within 1e-4: the tolerance itself moves such times by up to 2.8e-4
+    against 1e-10, docs/numerics.md), with whole assemblies in a fraction of the steps
+    (measured 18 of 135) and no more Newton iterations than a few per cent (1.00 per step
+    both)."""
+    from ngvpf.runner import run
+
+    near_cfg = cutting(tau=0.1, quick=True)
+    near_cfg = near_cfg.replace(loading=near_cfg.loading.replace(a_stop=9.0))
+    assert near_cfg.solver.scheme.hessian_radius > 0
+    whole_cfg = near_cfg.replace(solver=near_cfg.solver.replace(
+        scheme=near_cfg.solver.scheme.replace(hessian_radius=0.0)))
+    near, whole = run(near_cfg, None), run(whole_cfg, None)
+    for r in (near, whole):
+        assert r.summary["status"] == "ok" and r.summary["reached_a_stop"]
+    assert crack_time(near.history, 8.5) == pytest.approx(crack_time(whole.history, 8.5),
+                                                          rel=1e-4)
+    prop = [r for r in near.history if r["phase"] == "propagation"]
+    refreshes = sum(r["coupled_refreshes"] for r in prop)
+    assert 0 < refreshes < 0.25 * len(prop)
+    assert all(r["coupled_refreshes"] == 0 for r in whole.history)
+    per_step = [sum(r["newton"] for r in h if r["phase"] == "propagation")
+                / sum(1 for r in h if r["phase"] == "propagation")
+                for h in (near.history, whole.history)]
+    assert per_step[0] < 1.05 * per_step[1]
+
+
+@pytest.mark.slow
 def test_quick_cutting_regression_with_quadratic_displacements():
     """The reduced cutting run of :func:`test_quick_cutting_regression` with displacements of
     order 2 on the same band runs to its end, with the crack's lips open where it is broken
@@ -272,9 +303,12 @@ def test_quick_cutting_regression_with_quadratic_displacements():
     s, h = res.summary, res.history
     assert s["status"] == "ok" and s["reached_a_stop"]
     t15, t19 = crack_time(h, 15.0), crack_time(h, 19.0)
-    # regression: 1e-6 relative covers round-off differences between machines only
-    assert t15 == pytest.approx(6.840731, rel=1e-6)
-    assert t19 == pytest.approx(8.806609, rel=1e-6)
+    # regression: the steps cut at the tip (a few per run) follow the iterate at the Newton
+    # tolerance, and runs whose solves agree to it differ by up to 2.8e-4 (t19, measured: one
+    # or two threads, the Hessian whole or near the front); 1e-3 leaves room for that and
+    # is still 400 times below what the open lips change
+    assert t15 == pytest.approx(6.840731, rel=1e-3)
+    assert t19 == pytest.approx(8.806609, rel=1e-3)
     assert 1.3 < (17.133930 - 14.350928) / (t19 - t15) < 1.55
     # Gamma of eq. (25) (22.5) within 3 % (measured 1.3 % low: the crack still accelerates
     # in this short specimen)

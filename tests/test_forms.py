@@ -242,6 +242,60 @@ def test_patch_form_is_the_whole_form_on_the_patch_interior():
         assert de_patch == pytest.approx(de_whole, rel=1e-9)
 
 
+def test_near_field_hessian_is_the_far_field_frozen_plus_the_near_field_anew():
+    """NearFieldHessian: energy and gradient are the whole form's; at the reference point the
+    Hessian is the whole form's; at another point it is the whole Hessian there plus the change
+    of the far elements' contributions since the reference, which is zero on the rows of dofs
+    whose support lies in the near set and not zero elsewhere (the test can fail); its state
+    (far_values, set_far) continues it exactly in a new object."""
+    from ngvpf.forms import NearFieldHessian
+    from ngvpf.patch import FrontPatch
+    from ngvpf.solvers import _csr
+
+    mesh = ngs.Mesh(unit_square.GenerateMesh(maxh=0.08))
+    _, split, x, _ = _setup(mesh, expanded=True, affine=True, shift="right")
+    X = split.space
+    nf = NearFieldHessian(split, mesh.ne)
+    assert nf.fresh
+    nf.AssembleLinearization(x)                     # before a refresh: the whole Hessian
+    split_copy = _csr(split.mat, X.ndof)
+    pts = np.array([v.point for v in mesh.vertices])
+    near = FrontPatch(mesh, X, radius=0.3).elements(
+        np.maximum(0.0, 1.0 - np.hypot(*(pts - (0.5, 0.5)).T) / 0.1))
+    assert 0 < near.sum() < 0.5 * mesh.ne
+    nf.refresh(x, near)
+    assert not nf.fresh and nf.n_near == near.sum() and nf.refreshes == 1
+    K_ref = _csr(split.mat, X.ndof)
+    assert abs(K_ref - split_copy).max() <= RTOL * abs(K_ref).max()
+    nf.AssembleLinearization(x)
+    assert abs(_csr(nf.mat, X.ndof) - K_ref).max() <= RTOL * abs(K_ref).max()
+    # another point: the far field stays at the reference
+    y = x.CreateVector()
+    y.data = x
+    y.FV().NumPy()[:] *= 1.3
+    nf.AssembleLinearization(y)
+    K_near = _csr(nf.mat, X.ndof)
+    assert nf.Energy(y) == split.Energy(y)
+    r1, r2 = y.CreateVector(), y.CreateVector()
+    nf.Apply(y, r1)
+    split.Apply(y, r2)
+    assert np.array_equal(r1.FV().NumPy(), r2.FV().NumPy())
+    split.AssembleLinearization(y)
+    K_whole = _csr(split.mat, X.ndof)
+    inner = FrontPatch(mesh, X, radius=0.3).interior(near)
+    idx, out = np.flatnonzero(inner), np.flatnonzero(~inner)
+    diff = K_near - K_whole
+    assert abs(diff[idx]).max() <= RTOL * abs(K_whole).max()
+    assert abs(diff[out]).max() > 1e-3 * abs(K_whole).max()
+    # continued from its state in a new object: the same Hessian at y
+    again = NearFieldHessian(split, mesh.ne)
+    again.set_far(x, nf.far_values(), near)
+    again.AssembleLinearization(y)
+    assert abs(_csr(again.mat, X.ndof) - K_near).max() <= RTOL * abs(K_whole).max()
+    with pytest.raises(ValueError, match="far-field values"):
+        again.set_far(x, nf.far_values()[:-1], near)
+
+
 def test_front_patch_seeds_and_radius():
     """Elements whose centroid lies within the radius of a vertex whose change is at least
     a tenth of the largest; none for no change; bad parameters refused."""

@@ -51,6 +51,10 @@ def test_other_parameters_reject_bad_values():
          r"solver.scheme.predictor_d_order = 3 is out of range; allowed range \[1, 2\]"),
         (lambda: Scheme(local_radius=-0.5),
          r"solver.scheme.local_radius = -0.5 is out of range; allowed range \[0.0, 100.0\]"),
+        (lambda: Scheme(hessian_radius=-1.0),
+         r"solver.scheme.hessian_radius = -1.0 is out of range; allowed range \[0.0, 100.0\]"),
+        (lambda: Scheme(hessian_refresh=0),
+         r"solver.scheme.hessian_refresh = 0 is out of range; allowed range \[1, 10000\]"),
         (lambda: Tolerances(local_tol_factor=0.5),
          r"solver.tolerances.local_tol_factor = 0.5 is out of range; allowed range "
          r"\[1.0, 1000000.0\]"),
@@ -122,3 +126,6 @@ def test_physical_constants_give_the_material():
     with pytest.raises(ParameterError, match=r"material.tau = 1.0 contradicts the physical "
                                              r"constants, which give 10"):
         CuttingRun(material=mat.replace(tau=1.0), physical=p)
+    # two representable constants whose product is not: refused, naming them
+    with pytest.raises(ParameterError, match=r"physical.l_f \* physical.mu_eq .* underflows"):
+        Physical(mu_eq=1e-296, l_f=1e-296).material()

@@ -24,8 +24,9 @@ def test_quick_prenotched_regression(tmp_path):
     from ngvpf.runner import run
     s = run(prenotched(0.1, 100.0, quick=True), tmp_path).summary
     assert s["status"] == "ok" and s["past_peak"]
-    # gold values of this configuration; 1e-6 relative: round-off, and the Newton tolerance,
-    # which moves them by about 1e-8 (1e-8 against 1e-14 on the squared decrement)
+    # gold values of this configuration; 1e-6 relative: round-off (the Newton tolerance moves
+    # them by about 1e-8, 1e-8 against 1e-14 on the squared decrement; the Hessian assembled
+    # whole instead of near the front moves the peak stress by 1.7e-6 and its stretch by 8e-7)
     assert s["onset_stretch"] == pytest.approx(GOLD["onset_stretch"], rel=1e-6)
     assert s["peak_stress"] == pytest.approx(GOLD["peak_stress"], rel=1e-6)
     assert s["peak_stretch"] == pytest.approx(GOLD["peak_stretch"], rel=1e-6)
@@ -43,8 +44,8 @@ def test_quick_prenotched_regression(tmp_path):
     assert row["P_neq"] == pytest.approx(5.0 * row["P_eq"], rel=0.2)
 
 
-GOLD = {"onset_stretch": 1.3229680868994, "peak_stress": 6.1781999230237,
-        "peak_stretch": 1.5114352577134}
+GOLD = {"onset_stretch": 1.3229680868994, "peak_stress": 6.1782105587220,
+        "peak_stretch": 1.5114364215922}
 
 
 def test_the_preset_is_netgens_band_with_the_cutting_runs_solver():

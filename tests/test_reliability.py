@@ -129,12 +129,24 @@ def open_lips_cfg():
     return cfg.replace(loading=cfg.loading.replace(a_stop=8.0))
 
 
-@pytest.mark.parametrize("make, every, stop", [(relax_cfg, 7, 17), (open_lips_cfg, 40, 45)],
-                         ids=["bar", "cutting_open_lips"])
+def near_field_cfg():
+    """The reduced viscous cutting run to a = 8 with the near-field Hessian refreshed at most
+    every 50 solves: a checkpoint falls between two refreshes."""
+    cfg = cutting(tau=0.1, quick=True)
+    scheme = cfg.solver.scheme.replace(hessian_refresh=50)
+    return cfg.replace(solver=cfg.solver.replace(scheme=scheme),
+                       loading=cfg.loading.replace(a_stop=8.0))
+
+
+@pytest.mark.parametrize("make, every, stop", [(relax_cfg, 7, 17), (open_lips_cfg, 40, 45),
+                                               (near_field_cfg, 60, 65)],
+                         ids=["bar", "cutting_open_lips", "cutting_near_field"])
 def test_resume_in_process_matches_uninterrupted(tmp_path, make, every, stop):
     """Stop a run after a checkpoint (by a failing hook), resume it: same history.  With open
     lips the open set is part of the checkpoint: the lips opened before it stay open, and the
-    first step after it books no release of its own."""
+    first step after it books no release of its own.  With the near-field Hessian the frozen
+    far field is: the solves after the resume are those the run would have made (without it
+    they would refresh at once and differ at the Newton tolerance)."""
     ref = run(make(), tmp_path / "ref", threads=1)
     from ngvpf.runner import Run, _prepare_dir
     cfg = make()

@@ -233,23 +233,26 @@ def test_the_step_bound_sequence_of_the_docs_is_the_data():
         assert f"{k:g}: {int(r['steps'])} steps, {err:+.2f} %" in num
 
 
-@pytest.mark.parametrize("name, moved", [("cutting_bars", 1e-12), ("prenotched_tau01", 2e-5)])
+@pytest.mark.parametrize("name, moved", [("cutting_bars", 1e-12), ("prenotched_tau01", 2e-5),
+                                         ("prenotched_hessian", 1e-5)])
 def test_the_whole_study_timing_of_the_docs_is_the_data(name, moved):
     """docs/performance.md's tables of whole studies are the bench_paper_*.json files of
-    bench/paper.py, and the measured values of the two variants agree: to round-off with and
-    without the compiler cache (it changes no result), to 2e-5 between the pre-notched
-    solvers (the Newton tolerance)."""
+    bench/paper.py (the first variant before, the last after), and the measured values of
+    the two variants agree: to round-off with and without the compiler cache (it changes no
+    result), to 2e-5 between the pre-notched solvers (the Newton tolerance), to 1e-5 with the
+    Hessian assembled whole and near the front (measured 2.2e-6)."""
     perf = (ROOT.parent / "docs" / "performance.md").read_text()
     data = json.loads((ROOT / f"bench_paper_{name}.json").read_text())
+    first, last = list(data["variants"])[0], list(data["variants"])[-1]
     for study, rows in data["studies"].items():
-        b, a = rows["before"], rows["after"]
+        b, a = rows[first], rows[last]
         assert b["steps"] == a["steps"] and b["runs"] == a["runs"]
 
         def peak(r):
             return max(r["process_peak_mb"], r["run_peak_mb"] or 0.0)
         assert (f"| `{study}` | {a['runs']} | {a['steps']} | {b['wall_s']:.0f} s / "
                 f"{a['wall_s']:.0f} s | {peak(b):.0f} MB / {peak(a):.0f} MB |") in perf
-        assert all(x < moved for x in data["moved"][study]["after"].values())
+        assert all(x < moved for x in data["moved"][study][last].values())
 
 
 @pytest.mark.parametrize("tau", ["100", "01"])
@@ -265,3 +268,58 @@ def test_the_prenotched_tables_of_the_docs_are_the_data(tau):
         line = next((x for x in lines if x.startswith(head)), None)
         assert line is not None, head
         assert line.endswith(f"| {100 * r['energy_balance_error']:.2f} % |"), line
+
+
+def test_the_default_cutting_timing_of_the_docs_is_the_data():
+    """docs/performance.md's table of the default cutting run is the two
+    bench_cutting_near_field_*.json files of bench/cutting.py, and the Hessian assembled near
+    the front leaves the steady speed where the whole one puts it (within 2e-5: the Newton
+    tolerance's effect, docs/numerics.md)."""
+    perf = (ROOT.parent / "docs" / "performance.md").read_text()
+    num = (ROOT.parent / "docs" / "numerics.md").read_text()
+    moved = {}
+    for tau in ("0", "0.1"):
+        data = json.loads((ROOT / f"bench_cutting_near_field_tau{tau}.json").read_text())
+        rows = {r["config"]: r for r in data["runs"]}
+        d, w = rows["default"], rows["whole_hessian"]
+        assert d["a_final"] > 90 and w["a_final"] > 90
+        for key, unit in (("propagation_wall_s", "s"), ("wall_time_s", "s")):
+            assert f"{d[key]:.0f} {unit} / {w[key]:.0f} {unit}" in perf, key
+        assert (f"{d['t_wall_per_step_ms']:.0f} / {w['t_wall_per_step_ms']:.0f} ms (assembly "
+                f"{d['t_assembly_per_step_ms']:.0f} / {w['t_assembly_per_step_ms']:.0f})") in perf
+        assert f"{d['peak_memory_mb']:.0f} / {w['peak_memory_mb']:.0f} MB" in perf
+        assert (f"from {w['t_assembly_per_step_ms']:.0f} to {d['t_assembly_per_step_ms']:.0f} "
+                f"ms") in num
+        moved[tau] = abs(d["steady_speed"] / w["steady_speed"] - 1.0)
+        assert moved[tau] < 2e-5
+    text = (f"agree to {moved['0']:.0e} (elastic) and {moved['0.1']:.1e} (viscous)"
+            .replace("e-0", "e-"))
+    assert text in perf
+
+
+def test_the_hessian_radius_of_the_default_is_the_fastest_measured():
+    """docs/numerics.md's scan of ``scheme.hessian_radius`` is bench_hessian_radius.json (the
+    default cutting study to a = 45 by bench/paper.py at radius 0, 2, 4 and 8, elastic and
+    viscous); the default radius is the one of least total time, and no radius moves the
+    steady speed or the tearing energy by more than 1e-4 (measured up to 7.8e-5, the viscous
+    tearing energy: the Newton tolerance itself moves the viscous steady speed by up to 9e-5,
+    docs/numerics.md)."""
+    from ngvpf.params import Scheme
+    num = (ROOT.parent / "docs" / "numerics.md").read_text()
+    data = json.loads((ROOT / "bench_hessian_radius.json").read_text())
+    radii = {"r0": 0.0, "r2": 2.0, "r4": 4.0, "r8": 8.0}
+    total = dict.fromkeys(radii, 0.0)
+    for case in ("elastic", "viscous"):
+        runs = data[case]["studies"]["cutting"]
+        sets = {k: runs[k]["sets"] for k in radii}
+        assert sets["r4"] == [] and all(
+            sets[k] == [f"solver.scheme.hessian_radius={radii[k]:g}"] for k in ("r0", "r2", "r8"))
+        wall = {k: runs[k]["wall_s"] for k in radii}
+        for k in radii:
+            total[k] += wall[k]
+        assert " / ".join(f"{wall[k]:.0f}" for k in radii) + f" s {case}" in num
+        ref = runs["r0"]["values"]["cutting"]
+        for k in radii:
+            for name, v in runs[k]["values"]["cutting"].items():
+                assert v == pytest.approx(ref[name], rel=1e-4), (case, k, name)
+    assert radii[min(total, key=total.get)] == Scheme().hessian_radius

@@ -304,13 +304,18 @@ class PhaseFieldModel:
 
     def field_arrays(self) -> dict:
         """Copies of the accepted state (for checkpoints)."""
-        return {**self.state.arrays(), "rates": self.functional.rates_n,
-                "mode": self.functional.mode}
+        out = {**self.state.arrays(), "rates": self.functional.rates_n,
+               "mode": self.functional.mode}
+        if self.coupled is not None:
+            out["coupled"] = self.coupled.state()
+        return out
 
     def set_field_arrays(self, f: dict) -> None:
         self.state.set_arrays(f)
         self.functional.rates_n = tuple(f["rates"])
         self.set_viscous_mode(f["mode"])
+        if self.coupled is not None:
+            self.coupled.set_state(f.get("coupled", {}))
 
     # -- the ledger --------------------------------------------------------------------------
     def ledger_densities(self, dt: float) -> dict:

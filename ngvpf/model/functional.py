@@ -25,7 +25,7 @@ import ngsolve as ngs
 import numpy as np
 
 from .. import energies
-from ..forms import PatchForm, SplitEnergyForm
+from ..forms import NearFieldHessian, PatchForm, SplitEnergyForm
 from ..materials import klp
 from ..viscous import bdf2_weights, step_ratio
 
@@ -179,6 +179,12 @@ class IncrementalFunctional:
         return self.cached(("coupled_patch", neq),
                            lambda: PatchForm(self.coupled_form(X, shift, neq), n_elements))
 
+    def near_field_form(self, X, shift, neq: bool, n_elements: int) -> NearFieldHessian:
+        """:meth:`coupled_form` with its Hessian assembled anew near the front only
+        (``scheme.hessian_radius``)."""
+        return self.cached(("coupled_near", neq),
+                           lambda: NearFieldHessian(self.coupled_form(X, shift, neq), n_elements))
+
     def damage_data(self) -> tuple[float, np.ndarray]:
         """What the damage terms of the coupled functional depend on besides (u, d): the step
         ``dt/alpha`` and the target ``d*`` (:class:`~ngvpf.forms.SplitEnergyForm`)."""
@@ -289,35 +295,11 @@ class IncrementalFunctional:
 
     # -- the ledger --------------------------------------------------------------------------
     def _build_ledger(self) -> None:
-        """The six ledger densities ``[E_eq, E_neq, E_frac, D_v, P_d, P_v]`` in one vector
-        function, integrated in one pass on the viscous strain's points (once per step, but
-        worth compiling), and ``m psi`` for :meth:`psi_max`."""
+        """The ledger's integration (:meth:`ledger_cf` for the densities) and ``m psi`` for
+        :meth:`psi_max`."""
         st, mat = self.state, self.mat
         _, C = self.strain()
-        g = self.m * self.g(st.d)
-        beta = self.beta
-        zero = ngs.CoefficientFunction(0.0)
-        w0, w1, w2 = self.rate_w
-        e_eq = g * self.psi_eq(C)
-        e_neq = d_v = p_v = zero
-        if mat.beta > 0:
-            cv, cvn, cvp = self.cv.tensor(), self.cv.tensor_n(), self.cv.tensor_prev()
-            e_neq = self.neq_on * g * self.psi_neq(C, cv)
-            d_v = self.neq_on * g * (self.psi_neq(C, cvn) - self.psi_neq(C, cv))
-            if math.isfinite(mat.tau):
-                cvdot = cv.scale(w0) + cvn.scale(w1) + cvp.scale(w2)
-                # P_v = eta/2 (Cv^-1 Cv_dot) : (Cv_dot Cv^-1) with eta = beta tau, or the KLP
-                # material's eta_K at the points
-                visc = (beta, self.tau) if self.law is None else (self.eta_q, 1.0)
-                p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, *visc, g)
-        e_f = d_d = zero
-        if mat.damage:
-            gd = ngs.Grad(st.d)
-            e_f = energies.fracture_energy_density(st.d, ngs.InnerProduct(gd, gd), self.chi)
-            ddot = w0 * st.d + w1 * st.d_n + w2 * st.d_prev_gf
-            d_d = (1.5 * self.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
         fast = self.compile.used != "none"
-        self.ledger_cf = self.compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v)))
         self._ledger_gf = None            # point values of the densities (when not integrated)
         self.weights = self.cv.weights()
         self.ledger_order = self._integrate_order()
@@ -326,6 +308,40 @@ class IncrementalFunctional:
             psi = psi + self.neq_on * self.psi_neq(C, self.cv.tensor())
         self._psi_cf = (self.m * psi).Compile() if fast else self.m * psi
         self._g_cf = self.compile(self.g(st.d))
+
+    def ledger_cf(self, neq: bool) -> ngs.CoefficientFunction:
+        """The six ledger densities ``[E_eq, E_neq, E_frac, D_v, P_d, P_v]`` in one vector
+        function, integrated in one pass on the viscous strain's points (once per step, but
+        worth compiling; built on first use).  ``neq = False`` (no non-equilibrium energy in
+        the forms, ``neq_on = 0``): the three viscous densities are zero and are not evaluated
+        (their reads of the point fields cost most of the integration)."""
+        def build():
+            st, mat = self.state, self.mat
+            _, C = self.strain()
+            g = self.m * self.g(st.d)
+            zero = ngs.CoefficientFunction(0.0)
+            w0, w1, w2 = self.rate_w
+            e_eq = g * self.psi_eq(C)
+            e_neq = d_v = p_v = zero
+            if neq:
+                cv, cvn, cvp = self.cv.tensor(), self.cv.tensor_n(), self.cv.tensor_prev()
+                e_neq = self.neq_on * g * self.psi_neq(C, cv)
+                d_v = self.neq_on * g * (self.psi_neq(C, cvn) - self.psi_neq(C, cv))
+                if math.isfinite(mat.tau):
+                    cvdot = cv.scale(w0) + cvn.scale(w1) + cvp.scale(w2)
+                    # P_v = eta/2 (Cv^-1 Cv_dot) : (Cv_dot Cv^-1) with eta = beta tau, or the
+                    # KLP material's eta_K at the points
+                    visc = (self.beta, self.tau) if self.law is None else (self.eta_q, 1.0)
+                    p_v = self.neq_on * energies.viscous_dissipation_rate(cv, cvdot, *visc, g)
+            e_f = d_d = zero
+            if mat.damage:
+                gd = ngs.Grad(st.d)
+                e_f = energies.fracture_energy_density(st.d, ngs.InnerProduct(gd, gd),
+                                                       self.chi)
+                ddot = w0 * st.d + w1 * st.d_n + w2 * st.d_prev_gf
+                d_d = (1.5 * self.chi) * ddot * ddot      # P_d density, (3 chi/2) ddot^2
+            return self.compile(ngs.CoefficientFunction((e_eq, e_neq, e_f, d_v, d_d, p_v)))
+        return self.cached(("ledger", bool(neq)), build)
 
     def _integrate_order(self) -> int | None:
         """The order for which ``ngs.Integrate(cf, mesh, order)`` uses exactly the points of
@@ -357,13 +373,16 @@ class IncrementalFunctional:
         (energy released by the viscous flow at the end strain, >= 0) and ``D_d = dt P_d``
         (``= 3 chi/(2 dt) int (d - d_n)^2``); BDF2 the trapezoidal rule of the rates.
         """
+        # a viscous material evaluates the viscous densities in every mode (zero where neq_on
+        # is 0): one compiled ledger for all of its phases
+        cf = self.ledger_cf(self.neq or (self.mat.beta > 0 and self.mat.tau > 0))
         if self.ledger_order is not None:
-            vals = np.asarray(ngs.Integrate(self.ledger_cf, self.state.mesh,
-                                            order=self.ledger_order), dtype=float)
+            vals = np.asarray(ngs.Integrate(cf, self.state.mesh, order=self.ledger_order),
+                              dtype=float)
         else:
             if self._ledger_gf is None:
                 self._ledger_gf = ngs.GridFunction(ngs.VectorValued(self.cv.scalar_space, 6))
-            self._ledger_gf.Interpolate(self.ledger_cf)
+            self._ledger_gf.Interpolate(cf)
             vals = self._ledger_gf.vec.FV().NumPy().reshape(6, -1) @ self.weights
         e_eq, e_neq, e_f, d_v, p_d, p_v = (float(x) for x in vals)
         self.rates_new = (p_v, p_d)

@@ -29,7 +29,7 @@ from ..solvers import (
 )
 
 if TYPE_CHECKING:
-    from ..forms import SplitEnergyForm
+    from ..forms import NearFieldHessian, SplitEnergyForm
     from ..solvers import CoupledInfo
     from . import StepInfo
 
@@ -225,6 +225,40 @@ class CoupledScheme:
                                          pattern_rings=scheme.pattern_rings,
                                          small_systems=True)
             self._x_local_start = self.x.vec.CreateVector()
+        # the coupled Hessian assembled anew near the front only (scheme.hessian_radius)
+        self.hessian_radius = scheme.hessian_radius
+        self.hessian_refresh = scheme.hessian_refresh
+        self.near_patch = None
+        if self.hessian_radius > 0.0:
+            self.near_patch = (self.patch if self.patch is not None
+                               else FrontPatch(st.mesh, self.X, self.hessian_radius))
+            self._x_global_start = self.x.vec.CreateVector()
+        self._near = None              # the near set of the last refresh (a mask)
+        self._since_refresh = 0        # coupled solves since it
+        self._refresh_dt = None        # the step length (dt_eff) then
+        self._refreshed = None         # and the form refreshed (one per viscous mode)
+
+    def state(self) -> dict:
+        """What the next solves depend on besides the fields: the near field's reference
+        (``hessian_radius``; empty without it)."""
+        if self.near_patch is None or self._refreshed is None or self._refreshed.fresh:
+            return {}
+        return {"far": self._refreshed.far_values(), "near": self._near.copy(),
+                "neq": bool(self._refreshed is self.model.functional.forms.get(
+                    ("coupled_near", True))),
+                "since_refresh": self._since_refresh, "refresh_dt": self._refresh_dt}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from :meth:`state`: a resumed run makes the solves it would have made."""
+        if not state or self.near_patch is None:
+            return
+        f = self.model.functional
+        form = f.near_field_form(self.X, self.shift, bool(state["neq"]),
+                                 self.model.state.mesh.ne)
+        form.set_far(self.x.vec, np.asarray(state["far"]), np.asarray(state["near"], bool))
+        self._refreshed, self._near = form, np.asarray(state["near"], bool).copy()
+        self._since_refresh = int(state["since_refresh"])
+        self._refresh_dt = float(state["refresh_dt"])
 
     def _admissible_x(self, vec) -> bool:
         self._xt.vec.data = vec
@@ -242,9 +276,12 @@ class CoupledScheme:
             self.model.functional.d_star.vec.FV().NumPy())
         return z
 
-    def form(self) -> SplitEnergyForm:
-        """The coupled functional of the current viscous mode."""
+    def form(self) -> SplitEnergyForm | NearFieldHessian:
+        """The coupled functional of the current viscous mode (with ``hessian_radius``, its
+        Hessian assembled anew near the front only)."""
         f = self.model.functional
+        if self.near_patch is not None:
+            return f.near_field_form(self.X, self.shift, f.neq, self.model.state.mesh.ne)
         return f.coupled_form(self.X, self.shift, f.neq)
 
     def solver(self) -> ProjectedNewton:
@@ -266,34 +303,94 @@ class CoupledScheme:
         m, st = self.model, self.model.state
         c = self.solver()
         c.negative_curvature = negative_curvature
-        local_its, local_failed = self._solve_local(lower) if self.local is not None else (0, 0)
+        near = self.near_patch is not None
+        change = self._front_change(lower) if (near or self.local is not None) else None
+        # the local solve's patch: the elements within local_radius of the front
+        front = self.patch.elements(change) if self.patch is not None else None
+        refreshes = int(self._near_field(c.form, change, front)) if near else 0
+        local_its, local_failed = (self._solve_local(lower, front) if self.local is not None
+                                   else (0, 0))
+        extra = {"local_iterations": local_its, "local_failures": local_failed}
+        stale = near and not refreshes and not c.form.fresh
+        if stale:
+            self._x_global_start.data = self.x.vec
         try:
-            info = c.solve(lower, st.upper)
+            try:
+                info = c.solve(lower, st.upper)
+            except SolverError:
+                if not stale:
+                    raise
+                # the older far field may be what failed: once more with the whole Hessian
+                # assembled at the start point
+                self.x.vec.data = self._x_global_start
+                self._refresh(c.form, change)
+                refreshes += 1
+                info = c.solve(lower, st.upper)
         except SolverError as err:
             # the work done before the failure, for the step's history (the fallback's row)
-            err.work = {**c.work, "local_iterations": local_its, "local_failures": local_failed}
+            err.work = {**c.work, **extra, "refreshes": refreshes}
             raise
         info.local_iterations, info.local_failures = local_its, local_failed
+        info.refreshes = refreshes
         st.u.vec.data = self.x.components[0].vec
         st.d.vec.data = self.x.components[1].vec
         # reactions from the displacement part of the coupled residual
         m.staggered.newton.r.FV().NumPy()[:] = c.r.FV().NumPy()[: st.V.ndof]
         return info
 
-    def _solve_local(self, lower: np.ndarray) -> tuple[int, int]:
-        """The local solve on ``self.x``; returns its Newton iterations and whether it failed
-        (0 or 1)."""
-        m, st = self.model, self.model.state
-        nv = st.mesh.nv
-        nu = st.V.ndof
+    def _front_change(self, lower: np.ndarray) -> np.ndarray:
+        """The damage change of the start point at the vertices (free dofs only: a Dirichlet
+        value of d is not a change of the solution)."""
+        st = self.model.state
+        nv, nu = st.mesh.nv, st.V.ndof
         xa = self.x.vec.FV().NumPy()
-        # (the free dofs only: a Dirichlet value of d is not a change of the solution)
-        change = np.where(st.free_d[:nv], xa[nu:nu + nv] - lower[:nv], 0.0)
-        elements = self.patch.elements(change)
+        return np.where(st.free_d[:nv], xa[nu:nu + nv] - lower[:nv], 0.0)
+
+    def _near_field(self, form: NearFieldHessian, change: np.ndarray,
+                    front: np.ndarray | None) -> bool:
+        """Decide whether this solve's far field is assembled anew (:meth:`_refresh` at the
+        start point) or taken from the last refresh; returns whether it was refreshed.  Anew:
+        at the first solve, after ``hessian_refresh`` solves, when the step length moved by
+        more than a quarter, and when the front's patch (``front``, the local solve's, or the
+        elements within half of ``hessian_radius``) leaves the near set.  Without a damage
+        front (nothing changes d) the Hessian is assembled whole."""
+        self._since_refresh += 1
+        core = (front if front is not None
+                else self.near_patch.elements(change, radius=0.5 * self.hessian_radius))
+        if core is None:
+            form.forget()
+            self._near = None
+            return False
+        dt = self.model.functional.dt_eff.Get()
+        due = (form.fresh or form is not self._refreshed or self._near is None
+               or self._since_refresh > self.hessian_refresh
+               or abs(dt / self._refresh_dt - 1.0) > 0.25 or bool((core & ~self._near).any()))
+        if due:
+            self._refresh(form, change)
+        return due
+
+    def _refresh(self, form: NearFieldHessian, change: np.ndarray) -> None:
+        """Assemble the whole Hessian at the current point, the near set the elements within
+        ``hessian_radius`` of the front of ``change``."""
+        t0 = time.perf_counter()
+        near = self.near_patch.elements(change, radius=self.hessian_radius)
+        if near is None:
+            near = np.ones(self.model.state.mesh.ne, dtype=bool)
+        form.refresh(self.x.vec, near)
+        self._near = near
+        self._since_refresh = 0
+        self._refresh_dt = self.model.functional.dt_eff.Get()
+        self._refreshed = form
+        self.model.timers.assembly += time.perf_counter() - t0
+
+    def _solve_local(self, lower: np.ndarray, elements: np.ndarray | None) -> tuple[int, int]:
+        """The local solve on ``self.x`` over the patch ``elements`` (a mask, or ``None``: no
+        front); returns its Newton iterations and whether it failed (0 or 1)."""
+        m, st = self.model, self.model.state
         if elements is None:
             return 0, 0
         free = self.patch.interior(elements) & self.newton.free
-        if not free[nu:].any():
+        if not free[st.V.ndof:].any():
             return 0, 0
         form = m.functional.patch_form(self.X, self.shift, m.functional.neq, st.mesh.ne)
         form.select(np.flatnonzero(elements), self.x.vec)
