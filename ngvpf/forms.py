@@ -288,12 +288,7 @@ class PatchForm:
 
     def __init__(self, split: SplitEnergyForm, n_elements: int):
         self.split = split
-        self.elements = ngs.BitArray(n_elements)
-        self.elements.Set()
-        self.nonlinear = ngs.BilinearForm(split.space, symmetric=True)
-        self.nonlinear += ngs.Variation(split.nonlinear_density * split.dx)
-        for integrator in self.nonlinear.integrators:
-            integrator.SetDefinedOnElements(self.elements)
+        self.nonlinear, self.elements = _on_elements(split, n_elements)
         self._graph_built = False
 
     @property
@@ -307,9 +302,9 @@ class PatchForm:
             self.elements.Set()
             self.nonlinear.AssembleLinearization(x)
             self._graph_built = True
-        self.elements.Clear()
-        for i in np.asarray(elements, dtype=int):
-            self.elements.Set(int(i))
+        mask = np.zeros(len(self.elements), dtype=bool)
+        mask[np.asarray(elements, dtype=int)] = True
+        _select(self.elements, mask)
 
     def Energy(self, x) -> float:
         return self.nonlinear.Energy(x) + self.split.quadratic_energy(x)
@@ -354,12 +349,7 @@ class NearFieldHessian:
 
     def __init__(self, split: SplitEnergyForm, n_elements: int):
         self.split = split
-        self.near_elements = ngs.BitArray(n_elements)
-        self.near_elements.Set()
-        self.near = ngs.BilinearForm(split.space, symmetric=True)
-        self.near += ngs.Variation(split.nonlinear_density * split.dx)
-        for integrator in self.near.integrators:
-            integrator.SetDefinedOnElements(self.near_elements)
+        self.near, self.near_elements = _on_elements(split, n_elements)
         self._far = None               # K_nl(x_ref) - K_nl,near(x_ref), the matrix's values
         #: number of elements in the near set (all before the first refresh)
         self.n_near = n_elements
@@ -386,24 +376,31 @@ class NearFieldHessian:
         reference of the far field; ``near`` (a mask of the elements) is the near set from
         now on."""
         split = self.split
-        split.nonlinear.AssembleLinearization(x)
         if self._far is None:
-            # the near form's matrix graph is built at its first assembly over the elements
-            # selected then: over all of them, so that it has the whole form's pattern
-            self.near_elements.Set()
-            self.near.AssembleLinearization(x)
-            if not _same_pattern(self.near.mat, split.mat):
-                raise RuntimeError("NearFieldHessian: the near form's pattern differs from the "
-                                   "whole form's")
-            self._far = split.mat.AsVector().CreateVector()
-        self.near_elements.Clear()
-        for i in np.flatnonzero(near):
-            self.near_elements.Set(int(i))
-        self.n_near = int(np.count_nonzero(near))
+            self._graphs(x)
+        split.nonlinear.AssembleLinearization(x)
+        self._select(near)
         self.near.AssembleLinearization(x)
         self._far.data = split.mat.AsVector() - self.near.mat.AsVector()
         split.add_quadratic_hessian(x, split.mat)
         self.refreshes += 1
+
+    def _graphs(self, x) -> None:
+        """Both matrices and the far field's vector, with the whole form's pattern: a form's
+        matrix graph is built at its first assembly over the elements selected then, so the
+        near form's is built over all of them."""
+        self.split.nonlinear.AssembleLinearization(x)
+        self.near_elements.Set()
+        self.near.AssembleLinearization(x)
+        if not _same_pattern(self.near.mat, self.split.mat):
+            raise RuntimeError("NearFieldHessian: the near form's pattern differs from the "
+                               "whole form's")
+        if self._far is None:
+            self._far = self.split.mat.AsVector().CreateVector()
+
+    def _select(self, near: np.ndarray) -> None:
+        _select(self.near_elements, near)
+        self.n_near = int(np.count_nonzero(near))
 
     def forget(self) -> None:
         """Drop the reference: the next assembly is of the whole form."""
@@ -417,19 +414,12 @@ class NearFieldHessian:
         """Continue from :meth:`far_values` and the near set ``near`` of an earlier refresh
         (a checkpoint): the next assemblies are those the run would have made; ``x`` is any
         vector of the space (for the matrix graphs)."""
-        self.split.nonlinear.AssembleLinearization(x)
-        self.near_elements.Set()
-        self.near.AssembleLinearization(x)
-        if self._far is None:
-            self._far = self.split.mat.AsVector().CreateVector()
+        self._graphs(x)
         if len(values) != len(self._far):
             raise ValueError(f"NearFieldHessian: {len(values)} far-field values for a matrix "
                              f"of {len(self._far)}")
         self._far.FV().NumPy()[:] = values
-        self.near_elements.Clear()
-        for i in np.flatnonzero(near):
-            self.near_elements.Set(int(i))
-        self.n_near = int(np.count_nonzero(near))
+        self._select(near)
 
     def AssembleLinearization(self, x) -> None:
         if self._far is None:
@@ -439,6 +429,25 @@ class NearFieldHessian:
         mat = self.split.mat.AsVector()
         mat.data = self._far + self.near.mat.AsVector()
         self.split.add_quadratic_hessian(x, self.split.mat)
+
+
+def _on_elements(split: SplitEnergyForm, n_elements: int):
+    """A ``BilinearForm`` of ``split``'s nonlinear part whose integrators are restricted to the
+    elements set in the returned ``BitArray`` (all at first)."""
+    elements = ngs.BitArray(n_elements)
+    elements.Set()
+    form = ngs.BilinearForm(split.space, symmetric=True)
+    form += ngs.Variation(split.nonlinear_density * split.dx)
+    for integrator in form.integrators:
+        integrator.SetDefinedOnElements(elements)
+    return form, elements
+
+
+def _select(bits: ngs.BitArray, mask: np.ndarray) -> None:
+    """``bits`` := the elements of ``mask``."""
+    bits.Clear()
+    for i in np.flatnonzero(mask):
+        bits.Set(int(i))
 
 
 def _same_key(a, b) -> bool:

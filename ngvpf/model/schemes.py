@@ -237,6 +237,7 @@ class CoupledScheme:
         self._since_refresh = 0        # coupled solves since it
         self._refresh_dt = None        # the step length (dt_eff) then
         self._refreshed = None         # and the form refreshed (one per viscous mode)
+        self._refreshed_neq = False    # (its mode: with the non-equilibrium energy or not)
 
     def state(self) -> dict:
         """What the next solves depend on besides the fields: the near field's reference
@@ -244,9 +245,8 @@ class CoupledScheme:
         if self.near_patch is None or self._refreshed is None or self._refreshed.fresh:
             return {}
         return {"far": self._refreshed.far_values(), "near": self._near.copy(),
-                "neq": bool(self._refreshed is self.model.functional.forms.get(
-                    ("coupled_near", True))),
-                "since_refresh": self._since_refresh, "refresh_dt": self._refresh_dt}
+                "neq": self._refreshed_neq, "since_refresh": self._since_refresh,
+                "refresh_dt": self._refresh_dt}
 
     def set_state(self, state: dict) -> None:
         """Continue from :meth:`state`: a resumed run makes the solves it would have made."""
@@ -257,6 +257,7 @@ class CoupledScheme:
                                  self.model.state.mesh.ne)
         form.set_far(self.x.vec, np.asarray(state["far"]), np.asarray(state["near"], bool))
         self._refreshed, self._near = form, np.asarray(state["near"], bool).copy()
+        self._refreshed_neq = bool(state["neq"])
         self._since_refresh = int(state["since_refresh"])
         self._refresh_dt = float(state["refresh_dt"])
 
@@ -380,7 +381,7 @@ class CoupledScheme:
         self._near = near
         self._since_refresh = 0
         self._refresh_dt = self.model.functional.dt_eff.Get()
-        self._refreshed = form
+        self._refreshed, self._refreshed_neq = form, bool(self.model.functional.neq)
         self.model.timers.assembly += time.perf_counter() - t0
 
     def _solve_local(self, lower: np.ndarray, elements: np.ndarray | None) -> tuple[int, int]:
