@@ -157,7 +157,7 @@ def write_vtk(mesh, fields: dict, path: Path) -> Path:
     offset = 0
     blocks = []
 
-    def entry(name, a, extra=""):
+    def entry(name, a):
         nonlocal offset
         data = np.ascontiguousarray(a).tobytes()
         blocks.append(np.uint64(len(data)).tobytes() + data)
