@@ -4,10 +4,11 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from ngvpf.model.compiling import compile_cache, compile_cache_stats
+from ngvpf.model.compiling import WRAPPERS, compile_cache, compile_cache_stats, compiler_wrappers
 
 #: a process that builds a model of the material (beta, chi, tau) on a small square, which
 #: compiles its ledger densities to C++, and prints its fracture energy at d = 1/2
@@ -61,3 +62,40 @@ def test_two_materials_share_the_compiled_kernels(tmp_path, monkeypatch):
     second = stats()
     assert second["direct_cache_hit"] + second["preprocessed_cache_hit"] == compiled
     assert second["cache_miss"] - first["cache_miss"] == compiled
+
+
+def test_the_compiler_wrappers_call_the_compiler_as_ngsolves_do(tmp_path, monkeypatch):
+    """ngvpf's copies of NGSolve's ``ngscxx`` and ``ngsld`` start no Python and call the C++
+    compiler with the command line of NGSolve's own (a stand-in ``c++`` first on ``PATH``
+    records the arguments of each); ``$NGVPF_COMPILER_WRAPPERS=0`` keeps NGSolve's."""
+    if Path("/usr/bin/ccache").exists() or Path("/opt/rh/gcc-toolset-14").exists():
+        pytest.skip("NGSolve's wrappers call the compiler by its path here, not c++ on PATH")
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / "c++").write_text('#!/bin/sh\nprintf "%s\\n" "$@" > "$ARGS_OUT"\n')
+    (fake / "c++").chmod(0o755)
+    monkeypatch.setenv("NGVPF_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("PATH", os.pathsep.join([str(fake), str(Path(sys.executable).parent),
+                                                os.environ["PATH"]]))
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    monkeypatch.setenv("NGVPF_COMPILER_WRAPPERS", "0")
+    assert compiler_wrappers() is None
+    monkeypatch.delenv("NGVPF_COMPILER_WRAPPERS")
+    ours = compiler_wrappers()
+    if ours is None:
+        pytest.skip("NGSolve's compiler wrappers are not there or not of the form known")
+    assert ours.parent == tmp_path / "cache" / "ngscxx"
+    assert os.environ["PATH"].split(os.pathsep)[0] == str(ours)
+    theirs = os.pathsep.join(p for p in os.environ["PATH"].split(os.pathsep) if p != str(ours))
+    for name in WRAPPERS:
+        text = (ours / name).read_text()
+        assert "python3 -c" not in text and "$(python" not in text
+        calls = {}
+        for who, exe in (("ngsolve", shutil.which(name, path=theirs)), ("ngvpf", ours / name)):
+            out = tmp_path / f"{name}.{who}"
+            subprocess.run([str(exe), "-c", "code_0.cpp", "-o", "code_0.o"], check=True,
+                           env={**os.environ, "ARGS_OUT": str(out)}, timeout=120)
+            calls[who] = out.read_text().split("\n")
+        assert calls["ngvpf"] == calls["ngsolve"]
+        assert calls["ngvpf"][-4:-1] == ["code_0.cpp", "-o", "code_0.o"]
+    assert compiler_wrappers() == ours          # the same answers: the same copies

@@ -234,13 +234,15 @@ def test_the_step_bound_sequence_of_the_docs_is_the_data():
 
 
 @pytest.mark.parametrize("name, moved", [("cutting_bars", 1e-12), ("prenotched_tau01", 2e-5),
-                                         ("prenotched_hessian", 1e-5)])
+                                         ("prenotched_hessian", 1e-5),
+                                         ("compiler_wrappers", 1e-12)])
 def test_the_whole_study_timing_of_the_docs_is_the_data(name, moved):
     """docs/performance.md's tables of whole studies are the bench_paper_*.json files of
     bench/paper.py (the first variant before, the last after), and the measured values of
     the two variants agree: to round-off with and without the compiler cache (it changes no
     result), to 2e-5 between the pre-notched solvers (the Newton tolerance), to 1e-5 with the
-    Hessian assembled whole and near the front (measured 2.2e-6)."""
+    Hessian assembled whole and near the front (measured 2.2e-6), to round-off with NGSolve's
+    compiler wrappers and ngvpf's (the same compiled code)."""
     perf = (ROOT.parent / "docs" / "performance.md").read_text()
     data = json.loads((ROOT / f"bench_paper_{name}.json").read_text())
     first, last = list(data["variants"])[0], list(data["variants"])[-1]

@@ -2,8 +2,13 @@
 no C++ compiler is there, through a compiler cache (ccache) when there is one."""
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io
 import logging
 import os
+import re
+import shlex
 import shutil
 import sys
 from pathlib import Path
@@ -27,16 +32,102 @@ def _compiler_on_path():
         if (here / "ngscxx").exists():
             os.environ["PATH"] = f"{here}{os.pathsep}{os.environ.get('PATH', '')}"
     compile_cache()
+    compiler_wrappers()
 
 
 #: the ccache that NGSolve's ``ngscxx`` calls by itself when it is there
 SYSTEM_CCACHE = Path("/usr/bin/ccache")
 
 
+def _cache_root() -> Path:
+    """``$NGVPF_CACHE`` or ``~/.cache/ngvpf``."""
+    return Path(os.environ.get("NGVPF_CACHE", Path.home() / ".cache" / "ngvpf"))
+
+
 def compile_cache_dir() -> Path:
     """Where the compiler's masquerade link lives: ``$NGVPF_CACHE`` or ``~/.cache/ngvpf``,
     under ``bin/``."""
-    return Path(os.environ.get("NGVPF_CACHE", Path.home() / ".cache" / "ngvpf")) / "bin"
+    return _cache_root() / "bin"
+
+
+def _prepend_path(directory: Path):
+    """``directory`` first on ``PATH`` (once)."""
+    path = os.environ.get("PATH", "").split(os.pathsep)
+    if not path or path[0] != str(directory):
+        os.environ["PATH"] = os.pathsep.join([str(directory)]
+                                             + [p for p in path if p != str(directory)])
+
+
+#: NGSolve's compiler wrappers, and how they ask Python for their flags: ``$(python3 -c "...")``
+WRAPPERS = ("ngscxx", "ngsld")
+_ASK_PYTHON = re.compile(r'\$\(\s*python3\s+-c\s*"([^"]*)"\s*\)')
+
+
+def _python_says(code: str) -> str:
+    """What ``python3 -c code`` prints, from this process (NGSolve's wrappers ask for paths)."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(code, {})                  # a line of NGSolve's own wrapper script
+    return out.getvalue().strip()
+
+
+def compiler_wrappers() -> Path | None:
+    """NGSolve's ``ngscxx`` and ``ngsld`` with their flags written in, first on ``PATH``.
+
+    NGSolve's wrappers start Python to ask for the include and library paths (``$(python3 -c
+    "import ngsolve.config ...")``, about 0.35 s a start, three wrapper calls per form): when
+    ccache has a form's kernels, that is most of the form's compilation.  Copies of the
+    wrappers with each ``$(python3 -c "...")`` replaced by its answer, computed once in this
+    process, are written to ``$NGVPF_CACHE/ngscxx/<digest>/`` (the digest of the originals and
+    the answers, so that installations never share a copy); they call the compiler with the
+    same command line.  ``$NGVPF_COMPILER_WRAPPERS=0`` keeps NGSolve's own.
+
+    Returns
+    -------
+    Path or None
+        The directory of the copies, or ``None`` (turned off, a wrapper missing, or one that
+        asks Python in a way not recognised).
+    """
+    if os.environ.get("NGVPF_COMPILER_WRAPPERS", "1").strip().lower() in ("0", "false", "no",
+                                                                          "off"):
+        return None
+    root = _cache_root() / "ngscxx"
+    search = os.pathsep.join([p for p in os.environ.get("PATH", "").split(os.pathsep)
+                              if not p.startswith(str(root))] + [str(Path(sys.executable).parent)])
+    texts = {}
+    try:
+        for name in WRAPPERS:
+            original = shutil.which(name, path=search)
+            if original is None:
+                return None
+            text = Path(original).read_text()
+            if not _ASK_PYTHON.search(text):
+                return None
+            text = _ASK_PYTHON.sub(lambda m: shlex.quote(_python_says(m.group(1))), text)
+            if re.search(r"python3?\s+-c", text):
+                return None             # another way of asking Python
+            texts[name] = text
+    except Exception as err:            # an unreadable wrapper, an answer that fails
+        logging.getLogger("ngvpf").debug(f"NGSolve's own compiler wrappers: {err}")
+        return None
+    digest = hashlib.sha256("\0".join(texts[n] for n in WRAPPERS).encode()).hexdigest()[:16]
+    directory = root / digest
+    try:
+        for name, text in texts.items():
+            target = directory / name
+            if target.exists() and target.read_text() == text:
+                continue
+            directory.mkdir(parents=True, exist_ok=True)
+            tmp = directory / f".{name}.{os.getpid()}"
+            tmp.write_text(text)
+            tmp.chmod(0o755)
+            os.replace(tmp, target)     # atomic: concurrent runs see a whole file
+    except OSError as err:
+        logging.getLogger("ngvpf").warning(f"NGSolve's own compiler wrappers: cannot write "
+                                           f"{directory} ({err})")
+        return None
+    _prepend_path(directory)
+    return directory
 
 
 def compile_cache() -> str | None:
@@ -83,10 +174,7 @@ def compile_cache() -> str | None:
         logging.getLogger("ngvpf").warning(f"no compiler cache: cannot link {link} to "
                                            f"{ccache} ({err})")
         return None
-    path = os.environ.get("PATH", "").split(os.pathsep)
-    if not path or path[0] != str(link_dir):
-        os.environ["PATH"] = os.pathsep.join([str(link_dir)]
-                                             + [p for p in path if p != str(link_dir)])
+    _prepend_path(link_dir)
     return ccache
 
 
