@@ -257,6 +257,45 @@ def test_the_whole_study_timing_of_the_docs_is_the_data(name, moved):
         assert all(x < moved for x in data["moved"][study][last].values())
 
 
+def test_the_grid_timing_of_the_docs_is_the_data():
+    """docs/performance.md's figures of the whole (beta, tau) grid with the default solver are
+    bench_paper_grid.json, a study that finished every run."""
+    perf = (ROOT.parent / "docs" / "performance.md").read_text()
+    data = json.loads((ROOT / "bench_paper_grid.json").read_text())
+    r = data["studies"]["cutting_tau_beta"]["default"]
+    assert data["jobs"] == 2 and r["exit_code"] == 0 and not r["failed"]
+    peak = max(r["process_peak_mb"], r["run_peak_mb"] or 0.0)
+    assert (f"**{r['wall_s']:.0f} s** with `--jobs 2`" in perf
+            and f"{r['runs']} runs, {r['steps']} steps,\n{r['runs_wall_s']:.0f} s of the runs' "
+                f"own wall times, {peak:.0f} MB of peak memory" in perf)
+
+
+def test_the_scaling_of_the_docs_is_the_data():
+    """docs/performance.md's cost per step against dofs is scaling_steps_structured.json
+    (median step times, Newton iterations, factorisations and local iterations per step, the
+    fitted exponents), and the pieces' exponents are scaling_iteration.json."""
+    perf = (ROOT.parent / "docs" / "performance.md").read_text()
+    steps = json.loads((ROOT / "scaling_steps_structured.json").read_text())
+    assert steps["threads"] == 2 and steps["band_mesh"] == "structured"
+    lines = {x.split(" | ")[0]: x for x in perf.splitlines() if x.startswith("| ")}
+    for tau, name, count in (("0", "elastic", "newton_per_step"),
+                             ("0.1", "viscous", "coupled_local_iterations_per_step")):
+        case = steps["cases"][tau]
+        rows = sorted(case["rows"], key=lambda r: -r["band_h"])
+        assert [r["band_h"] for r in rows] == [0.25, 0.177, 0.125]
+        assert lines["| dofs"] == "| dofs | " + " | ".join(f"{r['dofs']}" for r in rows) + " | |"
+        assert lines[f"| {name}, per step"] == (
+            f"| {name}, per step | " + " | ".join(f"{1000 * r['t_step_s']:.0f} ms" for r in rows)
+            + f" | dofs^{case['exponents']['t_step_s']:.2f} |")
+        counts = " | ".join(f"{r[count]:.2f} / {r['coupled_factorisations_per_step']:.2f}"
+                            for r in rows)
+        assert any(x.startswith(f"| {name}, ") and x.endswith(f"per step | {counts} | |")
+                   for x in lines.values())
+    pieces = json.loads((ROOT / "scaling_iteration.json").read_text())["exponents"]
+    assert (f"assembly dofs^{pieces['assembly']:.2f}, its numeric\nfactorisation "
+            f"dofs^{pieces['factorisation']:.2f}") in perf
+
+
 @pytest.mark.parametrize("tau", ["100", "01"])
 def test_the_prenotched_tables_of_the_docs_are_the_data(tau):
     """docs/validation.md's pre-notched tables (onset stretch and stress, peak stress and
