@@ -362,6 +362,45 @@ def test_a_fallback_keeps_the_failed_coupled_solves_work():
     assert info.coupled_work == {**c.work, **local}
 
 
+@pytest.mark.parametrize("retry_fails", [False, True])
+def test_a_retried_near_field_solve_counts_the_work_of_both_attempts(monkeypatch, retry_fails):
+    """A coupled solve with the older far field of the near-field Hessian that fails is
+    retried with the whole Hessian; the step's history counts the work of both attempts,
+    whether the retry converges or the step falls back to the alternation.  (The first
+    attempt is a stand-in that records some work and fails; the far field is kept by a
+    decision that never refreshes.)"""
+    from ngvpf.solvers import SolverError
+
+    p, m, ubar = _prestretched(1e-10, 1.0)
+    for k in range(2):                  # the first solve with a front refreshes the far field
+        m.staggered_step(0.05, dt_prev=0.05 if k else None)
+        p.accept()
+        p.set_load(ubar * (1.0 + 0.01 * (k + 1)), theta=1.0)
+    scheme, c = m.coupled, m.coupled.newton
+    monkeypatch.setattr(scheme, "_near_field", lambda form, change, front: False)
+    stand_in = {"factorisations": 3, "halvings": 2, "short_steps": 1, "chords": 0,
+                "negative_curvature": 0}
+    real, attempts = c.solve, []
+
+    def solve(lower, upper):
+        if not attempts or retry_fails:
+            c._work = dict(stand_in)
+            attempts.append(dict(stand_in))
+            raise SolverError("stand-in failure")
+        try:
+            return real(lower, upper)
+        finally:
+            attempts.append(c.work)
+
+    monkeypatch.setattr(c, "solve", solve)
+    info = m.staggered_step(0.05, dt_prev=0.05)
+    assert len(attempts) == 2 and info.coupled_fallback == retry_fails
+    for k, v in stand_in.items():
+        assert info.coupled_work[k] == v + attempts[1][k]
+    assert info.coupled_work["refreshes"] == 1
+    assert info.coupled_work["factorisations"] >= 4
+
+
 def _double_well_solver(negative_curvature):
     """ProjectedNewton on ``E(u, d) = int (u^2 - 1)^2 + (d - 0.3)^2/2`` over the unit square
     (P1 u and d, d in [0, 1]), started at u = 0.1, d = 0.3: there the u-block of the Hessian,

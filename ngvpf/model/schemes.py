@@ -300,7 +300,9 @@ class CoupledScheme:
         """Projected Newton on (u, d) from the current fields into them; returns its
         :class:`~ngvpf.solvers.CoupledInfo`, and leaves the displacement part of the residual
         in :attr:`residual_u` (the reactions).  ``negative_curvature``: the solve may leave
-        points of negative curvature instead of failing."""
+        points of negative curvature instead of failing.  A solve with the older far field of
+        the near-field Hessian that fails is redone once from its start with the Hessian
+        assembled whole; the work counts are then those of both attempts."""
         m, st = self.model, self.model.state
         c = self.solver()
         c.negative_curvature = negative_curvature
@@ -315,6 +317,7 @@ class CoupledScheme:
         stale = near and not refreshes and not c.form.fresh
         if stale:
             self._x_global_start.data = self.x.vec
+        failed = {}                     # the work of a failed attempt with the older far field
         try:
             try:
                 info = c.solve(lower, st.upper)
@@ -323,14 +326,18 @@ class CoupledScheme:
                     raise
                 # the older far field may be what failed: once more with the whole Hessian
                 # assembled at the start point
+                failed = c.work
                 self.x.vec.data = self._x_global_start
                 self._refresh(c.form, change)
                 refreshes += 1
                 info = c.solve(lower, st.upper)
         except SolverError as err:
             # the work done before the failure, for the step's history (the fallback's row)
-            err.work = {**c.work, **extra, "refreshes": refreshes}
+            err.work = {**{k: v + failed.get(k, 0) for k, v in c.work.items()}, **extra,
+                        "refreshes": refreshes}
             raise
+        for k, v in failed.items():
+            setattr(info, k, getattr(info, k) + v)
         info.local_iterations, info.local_failures = local_its, local_failed
         info.refreshes = refreshes
         st.u.vec.data = self.x.components[0].vec
