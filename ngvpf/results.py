@@ -47,9 +47,10 @@ class WriteError(OSError):
     replaced is left as it was."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: Path, data: bytes, mode: int | None = None) -> None:
     """Write ``data`` to a temporary file beside ``path`` and rename it over ``path``; on
-    failure the old ``path`` is intact and :class:`WriteError` names the file."""
+    failure the old ``path`` is intact and :class:`WriteError` names the file.  ``mode``: the
+    file's permission bits (e.g. ``0o755`` for a script), set before the rename."""
     path = Path(path)
     tmp = None
     try:
@@ -59,6 +60,8 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+            if mode is not None:
+                os.fchmod(f.fileno(), mode)
         os.replace(tmp, path)
     except OSError as err:
         if tmp is not None and os.path.exists(tmp):

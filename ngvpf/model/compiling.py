@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..results import atomic_write_bytes
+
 if TYPE_CHECKING:
     from ngsolve import CoefficientFunction
 
@@ -115,13 +117,9 @@ def compiler_wrappers() -> Path | None:
     try:
         for name, text in texts.items():
             target = directory / name
-            if target.exists() and target.read_text() == text:
-                continue
-            directory.mkdir(parents=True, exist_ok=True)
-            tmp = directory / f".{name}.{os.getpid()}"
-            tmp.write_text(text)
-            tmp.chmod(0o755)
-            os.replace(tmp, target)     # atomic: concurrent runs see a whole file
+            if not (target.exists() and target.read_text() == text):
+                # atomic: concurrent runs see a whole executable file or none
+                atomic_write_bytes(target, text.encode(), mode=0o755)
     except OSError as err:
         logging.getLogger("ngvpf").warning(f"NGSolve's own compiler wrappers: cannot write "
                                            f"{directory} ({err})")
