@@ -1020,6 +1020,13 @@ class CuttingLoading(_Params):
         Viscous strain during the insertion of the cut: ``"frozen"`` (the paper: the cut is
         instantaneous on the viscous time scale) or ``"relaxed"`` (Cv = C; always used for
         tau = 0).
+    insert_lips_at : float
+        With open lips (``discretisation.crack_lips = "open"``): the value of ``d`` on the
+        crack segment from which its lips open, in ``(0, 1]``; the insertion's later steps
+        raise ``d`` to 1 on a traction-free cut.  A bonded edge under a column whose stiffness
+        ``g(d)`` vanishes at the edge puts a boundary layer into ``u1`` that displacements of
+        higher order resolve and the Newton iteration cannot follow (docs/numerics.md).
+        With 1 the lips open in the first step of the propagation.
     arrest_time : float
         The crack counts as arrested, and the run ends, when its tip has advanced less than
         ``arrest_length`` over the last ``max(arrest_time, 10 tau)`` of propagation (in
@@ -1039,6 +1046,7 @@ class CuttingLoading(_Params):
     a_stop: float | None = None
     tip_level: float = 0.5
     insert_viscous: str = "frozen"
+    insert_lips_at: float = 0.9
     arrest_time: float = 50.0
     arrest_length: float = 0.01
 
@@ -1055,6 +1063,8 @@ class CuttingLoading(_Params):
         _set(self, "tip_level", check_real(o, "tip_level", self.tip_level, 0.0, 1.0,
                                            lo_open=True, hi_open=True))
         check_choice(o, "insert_viscous", self.insert_viscous, {"frozen", "relaxed"})
+        _set(self, "insert_lips_at", check_real(o, "insert_lips_at", self.insert_lips_at,
+                                                0.0, 1.0, lo_open=True))
         _set(self, "arrest_time", check_real(o, "arrest_time", self.arrest_time, 0.0,
                                              lo_open=True, allow_inf=True))
         _set(self, "arrest_length", check_real(o, "arrest_length", self.arrest_length, 0.0))

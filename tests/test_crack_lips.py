@@ -8,7 +8,7 @@ import pytest
 
 from ngvpf import results
 from ngvpf.measure import speed_over
-from ngvpf.params import Discretisation, ParameterError, run_from_dict
+from ngvpf.params import CuttingLoading, Discretisation, ParameterError, run_from_dict
 from ngvpf.runner import Run
 from ngvpf.studies import cutting
 
@@ -96,8 +96,69 @@ def test_open_lips_unload_the_broken_column_and_book_what_it_releases(bonded_and
         inc = np.diff([0.0] + [h["D_lips"] for h in rows])
         assert (inc > 0).sum() >= 3 and (inc == 0).sum() >= 3
         assert np.all(inc >= 0.0)
-        # the first step opens the inserted cut, most of what the lips release
-        assert rows[0]["D_lips"] > 0.5 * led.D_lips
+        # the inserted cut opened in its insertion (loading.insert_lips_at), outside the
+        # propagation's ledger: what the lips release here is the crack's growth
+        assert rows[0]["D_lips"] < 0.1 * led.D_lips
+
+
+def _first_step(insert_lips_at: float) -> Run:
+    cfg = _config("open")
+    cfg = cfg.replace(loading=cfg.loading.replace(insert_lips_at=insert_lips_at,
+                                                  t_max=cfg.solver.steps.dt0))
+    r = Run(cfg, None)
+    r.start(False)
+    assert r.execute()["status"] == "ok"
+    return r
+
+
+def test_the_cut_opens_in_its_insertion_and_leaves_the_same_state():
+    """With open lips the cut's lips open in the insertion's step that starts from ``d >=
+    loading.insert_lips_at`` on the cut (0.9: its last one), and the insertion ends on a
+    traction-free cut; with ``insert_lips_at = 1`` they open only in the first step of the
+    propagation, which books what they release as ``D_lips``.  The insertion's steps hold
+    ``Cv`` and ``d`` prescribed, so both paths reach one equilibrium: after the first
+    propagation step (the same ``dt``) the stored energies agree to 1e-8 relative, the
+    accuracy of the Newton solves that end each state (squared decrement below 1e-8 |E|;
+    2.3e-10 measured)."""
+    early, late = _first_step(0.9), _first_step(1.0)
+    rows_e = [h for h in early.stepper.history if h["phase"] == "propagation"]
+    rows_l = [h for h in late.stepper.history if h["phase"] == "propagation"]
+    assert len(rows_e) == len(rows_l) == 1 and rows_e[0]["t"] == rows_l[0]["t"]
+    e, ell = rows_e[0]["E_stored"], rows_l[0]["E_stored"]
+    assert abs(e - ell) < 1e-8 * abs(ell)
+    # the late run's first step opened the cut (30.7 measured), the early one's found it open
+    assert rows_l[0]["D_lips"] > 10.0 and rows_e[0]["D_lips"] < 1e-3 * rows_l[0]["D_lips"]
+    # the lips the insertion opened: the cut's vertices on the symmetry edge
+    p = early.case.problem
+    cut = np.intersect1d(p.edge_vertices, p.crack_dofs)
+    assert set(cut.tolist()) <= set(p.model.released_displacement_dofs.tolist())
+
+
+def test_the_cut_opens_before_its_insertion_ends_only_with_open_lips():
+    """``insert_lips_at`` acts on open lips only: bonded, ``u1 = 0`` holds on the whole edge
+    whatever the cut's ``d``."""
+    from ngvpf.problems.membrane import CuttingCase
+    for lips, opened in (("open", True), ("bonded", False)):
+        case = CuttingCase(_config(lips))
+        p = case.problem
+        assert p.cut_lips_at == 0.9
+        d = np.zeros(p.model.d.vec.size)
+        d[p.crack_dofs] = 0.9 - 1e-12            # the insertion's d up to round-off
+        p.open_lips(d)
+        released = p.model.released_displacement_dofs
+        if not opened:
+            assert released.size == 0
+            continue
+        cut = np.intersect1d(p.edge_vertices, p.crack_dofs)
+        assert set(cut.tolist()) <= set(released.tolist())
+        # the ligament ahead of the cut stays shut below d = 1, the cut below the threshold
+        ahead = np.setdiff1d(p.edge_vertices, p.crack_dofs)
+        d[ahead] = 0.99
+        p.open_lips(d)
+        assert not set(ahead.tolist()) & set(p.model.released_displacement_dofs.tolist())
+        d[p.crack_dofs] = 0.85
+        p.open_lips(d)
+        assert p.model.released_displacement_dofs.size == 0
 
 
 @pytest.mark.slow
@@ -114,12 +175,19 @@ def test_quadratic_displacements_run_on_past_the_inserted_cut():
     assert r.execute()["status"] == "ok"
     rows = [h for h in r.stepper.history if h["phase"] == "propagation"]
     assert rows[-1]["a"] >= 10.6
-    assert rows[0]["D_lips"] > 0.0      # the inserted cut opened in the first step
+    # the inserted cut opened in the insertion (loading.insert_lips_at), not in this phase
+    assert rows[0]["D_lips"] < 1.0
 
 
 def test_crack_lips_must_be_bonded_or_open():
     with pytest.raises(ParameterError, match="crack_lips"):
         Discretisation(crack_lips="free")
+
+
+@pytest.mark.parametrize("value", [0.0, -0.5, 1.5, float("nan")])
+def test_the_cut_opens_at_a_value_of_d_in_0_1(value):
+    with pytest.raises(ParameterError, match=r"loading\.insert_lips_at"):
+        CuttingLoading(insert_lips_at=value)
 
 
 def test_the_cutting_study_takes_the_lips_as_an_option(tmp_path):

@@ -67,6 +67,9 @@ class MembraneProblem(LoadedProblem):
         self._lips = self._lip_dofs() if discretisation.lips == "open" else None
         #: the u1 dofs of the open lips in the last accepted step
         self._lips_accepted = np.zeros(0, dtype=int)
+        #: with open lips: the value of d from which the crack segment's lips open (1: where
+        #: it is broken, as on the rest of the edge; CuttingLoading.insert_lips_at)
+        self.cut_lips_at = 1.0
 
     # -- boundary conditions -----------------------------------------------------------------
     def stretch(self) -> float:
@@ -96,9 +99,14 @@ class MembraneProblem(LoadedProblem):
 
     def _open_set(self, d: np.ndarray) -> np.ndarray:
         """The ``u1`` dofs of the open lips for the phase field ``d``: at the symmetry edge's
-        vertices where ``d`` is 1, and inside its segments whose two vertices are."""
+        vertices where ``d`` is 1 (on the crack segment: at least :attr:`cut_lips_at`), and
+        inside its segments whose two vertices are."""
         verts, vdofs, inner = self._lips
         broken = d[verts] >= 1.0
+        if self.cut_lips_at < 1.0:
+            # at least the threshold up to the round-off of the insertion's pseudo-time
+            on_cut = np.isin(verts, self.crack_dofs)
+            broken |= on_cut & (d[verts] >= self.cut_lips_at - 1e-9)
         return np.concatenate([vdofs[broken], inner[broken.all(axis=1)].ravel()])
 
     def open_lips(self, d: np.ndarray) -> None:
@@ -191,6 +199,7 @@ class CuttingCase(Case):
                                        config.discretisation, config.solver, mesh=mesh,
                                        law=config.law())
         self.problem.tip_level = config.loading.tip_level
+        self.problem.cut_lips_at = config.loading.insert_lips_at
         g = config.geometry
         self.ubar_pre = g.half_width * (config.loading.lambda_pre - 1.0)
         self.a_stop = config.loading.a_stop if config.loading.a_stop is not None \
