@@ -135,6 +135,30 @@ def test_prenotched_mesh_sequence():
     assert peaks[0] / peaks[-1] - 1.0 == pytest.approx(0.072, abs=1e-3)
 
 
+def test_prenotched_peak_with_displacements_of_higher_order():
+    """At lambdadot = 0.1 (reduced specimen, tau = 100) P2 and P3 on the default band put the
+    peak stress below P1's finest band, P3 below P2, and refining P2's band moves it less than
+    raising its order (``validation/prenotched_order.csv``); every run is past its peak
+    (``last_over_peak`` below 0.95: the peak is final) and docs/validation.md quotes them."""
+    rows = results.read_csv(ROOT / "prenotched_order.csv")
+    peak = {(r["order_u"], r["band_h"], r["dlam_max"]): r["peak_stress"] for r in rows}
+    assert all(r["last_over_peak"] < 0.95 for r in rows)
+    p1_finest = min(r["peak_stress"] for r in results.read_csv(ROOT / "prenotched_mesh.csv")
+                    if r["lambdadot"] == 0.1)
+    # the P1 row at the reduced preset's step is prenotched_mesh.csv's (the same run)
+    p1_mesh = {r["band_h"]: r["peak_stress"] for r in
+               results.read_csv(ROOT / "prenotched_mesh.csv") if r["lambdadot"] == 0.1}
+    assert peak[(1, 0.25, 0.01)] == p1_mesh[0.25]
+    p2, p2_fine, p3 = peak[(2, 0.25, 0.01)], peak[(2, 0.177, 0.01)], peak[(3, 0.25, 0.01)]
+    assert p3 < p2_fine < p2 < 0.99 * p1_finest
+    assert p2 - p3 > 2.0 * (p2 - p2_fine)
+    # the stretch step moves P1's peak by 0.1 %, far less than the order
+    assert abs(peak[(1, 0.25, 0.005)] / peak[(1, 0.25, 0.01)] - 1.0) < 2e-3
+    text = (ROOT.parent / "docs" / "validation.md").read_text()
+    for value in (p2, p2_fine, p3, peak[(1, 0.25, 0.01)], p1_finest):
+        assert f"{value:.3f}" in text, value
+
+
 GRID = results.read_csv(ROOT / "grid_tau_beta.csv")
 DOCS = (ROOT.parent / "docs" / "validation.md").read_text()
 
