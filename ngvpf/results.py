@@ -196,13 +196,25 @@ class HistoryWriter:
             self._f.close()
             self._f = None
 
-    def truncate_to(self, n_rows: int) -> None:
-        """Keep the header and the first ``n_rows`` data rows (resume after a crash)."""
-        if not self.path.exists():
+    def restore(self, rows: list[dict]) -> None:
+        """Write the file anew from ``rows``, the history a checkpoint holds (resume).
+
+        The checkpoint is the record: after a crash the file may hold rows past it, and when a
+        stopped process's last rows never reached the disk it may lack rows the checkpoint
+        has; either way the resumed file is the checkpoint's history, then what follows.  The
+        file's column order is kept (with the rows' new keys after it), written atomically."""
+        columns = None
+        if self.path.exists() and self.path.stat().st_size > 0:
+            with open(self.path, newline="") as f:
+                columns = next(csv.reader(f), None)
+        if not columns:
+            columns = list(rows[0]) if rows else None
+        if columns is None:
             return
-        with open(self.path) as f:
-            lines = f.readlines()
-        keep = lines[: 1 + n_rows]
-        if keep and not keep[-1].endswith("\n"):
-            keep = keep[:-1]
-        atomic_write_text(self.path, "".join(keep))
+        columns = list(dict.fromkeys(columns + [k for r in rows for k in r]))
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _fmt(r.get(k, "")) for k in columns})
+        atomic_write_text(self.path, buf.getvalue())

@@ -272,7 +272,7 @@ class Run:
         if self.out is not None:
             self.history_file = results.HistoryWriter(self.out / "history.csv")
             if state is not None:
-                self.history_file.truncate_to(self.stepper.step)
+                self.history_file.restore(self.stepper.history)
             self.fields = FieldOutput(self.case, self.out, self.config.output)
         self.progress = RunProgress(self.case, self.name, bar=self.show_bar)
 

@@ -526,6 +526,25 @@ def test_a_run_that_reached_a_stop_resumes_with_a_later_one(tmp_path):
     assert results.read_json(out / "config.json")["loading"]["a_stop"] == 13.0
 
 
+def test_a_resume_writes_the_rows_its_history_file_lacks(tmp_path):
+    """The checkpoint's history is the record: a history file that lost its last rows (a
+    stopped process whose last writes never reached it, or a second process that truncated
+    it) is completed from the checkpoint on resume, not continued with a gap."""
+    run(relax_cfg(), tmp_path / "ref")
+    out = tmp_path / "stopped"
+
+    def log(row):
+        if row["step"] == 12:
+            (out / "STOP").touch()
+    with pytest.raises(Exception, match="appeared"):
+        run(relax_cfg(), out, log=log)
+    lines = (out / "history.csv").read_text().splitlines(keepends=True)
+    (out / "history.csv").write_text("".join(lines[:-3]))
+    run(relax_cfg(), out, resume=True)
+    assert_rows_close(results.read_csv(out / "history.csv"),
+                      results.read_csv(tmp_path / "ref" / "history.csv"))
+
+
 def test_a_resumed_history_gains_the_columns_its_header_lacks(tmp_path):
     """A history written by an older version is continued by a newer one whose rows carry a
     column more (a resume across versions): the header gains the column, the earlier rows get
