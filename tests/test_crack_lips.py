@@ -216,20 +216,31 @@ def _measured(run: Path) -> dict:
     """The row of ``validation/crack_lips.csv`` that the stored run ``run`` gives: speeds over
     a in [31, 45] and [31, 65], Gamma and the balance error of its summary, ``D_lips`` of the
     first propagation step (the inserted cut opening) and per unit crack length over [31, 65],
-    the Newton iterations per step and the steps redone by the alternation."""
+    the released energy and its parts per unit crack length over [31, 65] (fracture energy,
+    damage viscosity, bulk viscosity), the Newton iterations per step and the steps redone by
+    the alternation."""
     cfg = run_from_dict(json.loads((run / "config.json").read_text()))
     s = json.loads((run / "summary.json").read_text())
     st = results.read_csv(run / "steps.csv")
     t, a = np.array([r["t"] for r in st]), np.array([r["a"] for r in st])
     D = np.array([r["D_lips"] for r in st])
     i0, i1 = int(np.argmax(a >= 31.0)), int(np.argmax(a >= 65.0))
+
+    def per_length(key):
+        return (st[i1][key] - st[i0][key]) / (a[i1] - a[i0])
+
     return {"run": run.name, "tau": cfg.material.tau, "order_u": cfg.discretisation.order_u,
             "crack_lips": cfg.discretisation.lips,
             "speed_31_45": speed_over(t, a, 31.0, 45.0),
             "speed_31_65": speed_over(t, a, 31.0, 65.0),
             "tearing_energy": s["tearing_energy"],
             "energy_balance_error": s["energy_balance_error"],
-            "lips_first_step": D[0], "lips_per_length": (D[i1] - D[i0]) / (a[i1] - a[i0]),
+            "lips_first_step": D[0], "lips_per_length": per_length("D_lips"),
+            "released_per_length": -per_length("E_stored"),
+            "fracture_per_length": per_length("E_frac"),
+            "damage_viscosity_per_length": per_length("D_d"),
+            "bulk_viscosity_per_length": per_length("D_v"),
+            "snap_per_length": per_length("D_snap"),
             "newton_per_step": np.mean([r["newton"] for r in st]),
             "fallbacks": sum(r["coupled_fallback"] for r in st), "steps": len(st),
             "status": s["status"], "a_final": s["a_final"]}
@@ -252,6 +263,19 @@ def test_lips_table_is_the_stored_runs(run):
             # the table rounds to 4, 3 or 2 decimals
             assert value == pytest.approx(m[key], abs=5e-3 if key in (
                 "tearing_energy", "lips_first_step", "newton_per_step") else 5e-4), key
+
+
+@pytest.mark.parametrize("run", LIPS_RUNS, ids=lambda p: p.name)
+def test_the_released_energy_per_length_is_the_sum_of_its_parts(run):
+    """Over a in [31, 65] the stored energy released per unit crack length (the grips are
+    fixed: no external work) is the fracture energy, the damage and bulk viscosities, the
+    lips' and the snaps' dissipation laid down per unit length, to 1 %: the energy balance
+    of the whole run, which each summary states below 1 %, holds over the window."""
+    m = _measured(run)
+    parts = sum(m[k] for k in ("fracture_per_length", "damage_viscosity_per_length",
+                               "bulk_viscosity_per_length", "lips_per_length",
+                               "snap_per_length"))
+    assert parts == pytest.approx(m["released_per_length"], rel=1e-2)
 
 
 def test_lips_table_has_every_stored_run_and_the_docs_quote_it():

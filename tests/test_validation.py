@@ -10,6 +10,7 @@ that produced it, and every stored run must back an entry.
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ngvpf import results
@@ -157,6 +158,84 @@ def test_prenotched_peak_with_displacements_of_higher_order():
     text = (ROOT.parent / "docs" / "validation.md").read_text()
     for value in (p2, p2_fine, p3, peak[(1, 0.25, 0.01)], p1_finest):
         assert f"{value:.3f}" in text, value
+
+
+ORDER_RUNS = sorted(p for p in (ROOT / "order_runs").iterdir() if p.is_dir())
+ORDER = results.read_csv(ROOT / "cutting_order_reduced.csv")
+
+
+def _order_row(run: Path) -> dict:
+    """The row of ``validation/cutting_order_reduced.csv`` that the stored run gives: the mean
+    speed over a in [13, 19] and, over the same advance, the stored energy released and its
+    parts per unit crack length."""
+    cfg = run_from_dict(json.loads((run / "config.json").read_text()))
+    s = json.loads((run / "summary.json").read_text())
+    st = results.read_csv(run / "steps.csv")
+    t = np.array([r["t"] for r in st])
+    a = np.maximum.accumulate([r["a"] for r in st])
+
+    def per_length(key):
+        v = np.array([r[key] for r in st])
+        return float(np.interp(19.0, a, v) - np.interp(13.0, a, v)) / 6.0
+
+    return {"order_u": cfg.discretisation.order_u, "band_h": cfg.geometry.band_h,
+            "band_h_across": cfg.geometry.band_h_across, "crack_lips": cfg.discretisation.lips,
+            "u_dofs": s["dofs"]["u"], "d_dofs": s["dofs"]["d"], "steps": s["steps"],
+            "speed_13_19": speed_over(t, a, 13.0, 19.0),
+            "released_per_length": -per_length("E_stored"),
+            "fracture_per_length": per_length("E_frac"),
+            "damage_viscosity_per_length": per_length("D_d"),
+            "lips_per_length": per_length("D_lips"),
+            "snap_per_length": per_length("D_snap"),
+            "energy_balance_error": s["energy_balance_error"], "status": s["status"]}
+
+
+@pytest.mark.parametrize("run", ORDER_RUNS, ids=lambda p: p.name)
+def test_the_order_table_is_its_stored_runs(run):
+    """Each row of ``cutting_order_reduced.csv`` is what its stored run gives, to the digits
+    the table keeps (4 for the speed and the balance, 3 for the energies per length); every
+    run ended ok, and the released energy per length is its parts' sum to 1 % (the balance of
+    each run is below 1 %)."""
+    m = _order_row(run)
+    assert m["status"] == "ok"
+    row = next(r for r in ORDER if (r["order_u"], r["band_h"], r["crack_lips"])
+               == (m["order_u"], m["band_h"], m["crack_lips"]))
+    for key, value in row.items():
+        if isinstance(value, str) or key in ("u_dofs", "d_dofs", "steps"):
+            assert value == m[key], key
+        else:
+            assert value == pytest.approx(m[key], abs=5e-4 if key in (
+                "speed_13_19", "energy_balance_error", "band_h", "band_h_across") else 5e-3), key
+    parts = sum(m[k] for k in ("fracture_per_length", "damage_viscosity_per_length",
+                               "lips_per_length", "snap_per_length"))
+    assert parts == pytest.approx(m["released_per_length"], rel=1e-2)
+
+
+def test_the_orders_bracket_the_reduced_speed():
+    """What docs/validation.md says of ``cutting_order_reduced.csv``: P1 (bonded) and P2 (open)
+    rise at every refinement and P3 (open) falls, so that the finest P2 and P3 runs bound the
+    mesh limit from below and above, and every other run's speed lies below the upper bound;
+    the lips' dissipation per unit length falls with the band at an observed order of 1.5 or
+    more at P2 and P3; the released energy per unit length is the same in every run to
+    0.5 % (it is set by the pre-stretch)."""
+    seq = {}
+    for r in sorted(ORDER, key=lambda r: -r["band_h"]):
+        seq.setdefault(r["order_u"], []).append(r)
+    speeds = {o: [r["speed_13_19"] for r in rows] for o, rows in seq.items()}
+    assert len(speeds[1]) >= 4 and len(speeds[2]) >= 2 and len(speeds[3]) >= 2
+    assert speeds[1] == sorted(speeds[1]) and speeds[2] == sorted(speeds[2])
+    assert speeds[3] == sorted(speeds[3], reverse=True)
+    low, high = speeds[2][-1], speeds[3][-1]
+    assert low < high and all(v < high for v in speeds[1] + speeds[2])
+    for o in (2, 3):
+        h = [r["band_h"] for r in seq[o]]
+        lips = [r["lips_per_length"] for r in seq[o]]
+        order = np.log(lips[0] / lips[1]) / np.log(h[0] / h[1])
+        assert order > 1.5, (o, order)
+    released = [r["released_per_length"] for r in ORDER]
+    assert max(released) / min(released) - 1.0 < 5e-3
+    for v in (low, high, *speeds[1], speeds[3][0]):
+        assert f"{v:.3f}" in DOCS, v
 
 
 GRID = results.read_csv(ROOT / "grid_tau_beta.csv")
