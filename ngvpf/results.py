@@ -203,15 +203,13 @@ class HistoryWriter:
         stopped process's last rows never reached the disk it may lack rows the checkpoint
         has; either way the resumed file is the checkpoint's history, then what follows.  The
         file's column order is kept (with the rows' new keys after it), written atomically."""
-        columns = None
+        columns = []
         if self.path.exists() and self.path.stat().st_size > 0:
             with open(self.path, newline="") as f:
-                columns = next(csv.reader(f), None)
-        if not columns:
-            columns = list(rows[0]) if rows else None
-        if columns is None:
-            return
+                columns = next(csv.reader(f), [])
         columns = list(dict.fromkeys(columns + [k for r in rows for k in r]))
+        if not columns:
+            return
         buf = io.StringIO()
         w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
         w.writeheader()

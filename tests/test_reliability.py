@@ -530,13 +530,14 @@ def test_a_resume_writes_the_rows_its_history_file_lacks(tmp_path):
     """The checkpoint's history is the record: a history file that lost its last rows (a
     stopped process whose last writes never reached it, or a second process that truncated
     it) is completed from the checkpoint on resume, not continued with a gap."""
+    from ngvpf.runner import STOP_FILE, Interrupted
     run(relax_cfg(), tmp_path / "ref")
     out = tmp_path / "stopped"
 
     def log(row):
         if row["step"] == 12:
-            (out / "STOP").touch()
-    with pytest.raises(Exception, match="appeared"):
+            (out / STOP_FILE).touch()
+    with pytest.raises(Interrupted, match="appeared"):
         run(relax_cfg(), out, log=log)
     lines = (out / "history.csv").read_text().splitlines(keepends=True)
     (out / "history.csv").write_text("".join(lines[:-3]))
