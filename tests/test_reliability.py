@@ -175,19 +175,27 @@ def test_resume_in_process_matches_uninterrupted(tmp_path, make, every, stop):
             assert res.summary[key] == pytest.approx(ref.summary[key], rel=1e-10)
 
 
-def test_a_stop_file_ends_a_run_and_a_resume_continues_it(tmp_path):
-    """``out/STOP`` ends the run after its step with an ``interrupted`` summary and a
-    checkpoint; the resume removes the file (else it would stop again at once) and gives the
-    history of the uninterrupted run."""
+def _stopped_relaxation(tmp_path, step=12):
+    """The relaxation run uninterrupted in ``tmp_path/ref``, and ended by ``out/STOP`` after
+    ``step`` in ``tmp_path/stopped`` (returned)."""
     from ngvpf.runner import STOP_FILE, Interrupted
     run(relax_cfg(), tmp_path / "ref")
     out = tmp_path / "stopped"
 
     def log(row):
-        if row["step"] == 12:
+        if row["step"] == step:
             (out / STOP_FILE).touch()
     with pytest.raises(Interrupted, match="appeared"):
         run(relax_cfg(), out, log=log)
+    return out
+
+
+def test_a_stop_file_ends_a_run_and_a_resume_continues_it(tmp_path):
+    """``out/STOP`` ends the run after its step with an ``interrupted`` summary and a
+    checkpoint; the resume removes the file (else it would stop again at once) and gives the
+    history of the uninterrupted run."""
+    from ngvpf.runner import STOP_FILE
+    out = _stopped_relaxation(tmp_path)
     s = results.read_json(out / "summary.json")
     assert s["status"] == "interrupted" and s["steps"] == 12
     assert checkpoint.load(out / "checkpoint.npz")[0]["stepper"]["step"] == 12
@@ -530,15 +538,7 @@ def test_a_resume_writes_the_rows_its_history_file_lacks(tmp_path):
     """The checkpoint's history is the record: a history file that lost its last rows (a
     stopped process whose last writes never reached it, or a second process that truncated
     it) is completed from the checkpoint on resume, not continued with a gap."""
-    from ngvpf.runner import STOP_FILE, Interrupted
-    run(relax_cfg(), tmp_path / "ref")
-    out = tmp_path / "stopped"
-
-    def log(row):
-        if row["step"] == 12:
-            (out / STOP_FILE).touch()
-    with pytest.raises(Interrupted, match="appeared"):
-        run(relax_cfg(), out, log=log)
+    out = _stopped_relaxation(tmp_path)
     lines = (out / "history.csv").read_text().splitlines(keepends=True)
     (out / "history.csv").write_text("".join(lines[:-3]))
     run(relax_cfg(), out, resume=True)
